@@ -1,0 +1,136 @@
+"""Occupancy-grid belief and its per-cell log-odds update (MODEL.md B.2, the paper's eq. (update)).
+
+Per beam, with z = e/E_n and x = E_i(b)/E_n (so v0 = 1/Np, v1 = (1 + 2x)/Np in units of E_n^2):
+
+    llr_b = -(z - 1 - x)^2 Np / (2 (1 + 2x)) + (z - 1)^2 Np / 2 - 0.5 ln(1 + 2x)         (exact, default)
+    llr_b = -(z - 1 - x)^2 Np / (1 + 2x) + (z - 1)^2 Np                               (paper_form)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.math.entropy import binary_entropy, sigmoid
+from planner.math.grid import Grid
+from planner.math.los import visible_cells
+from planner.math.radar import Footprint, Pose, RadarConfig, footprint
+
+CLAMP_DEFAULT = math.log(0.999 / 0.001)
+
+
+class ScanError(ValueError):
+    """A scan that cannot be used for an update; the belief is left unchanged."""
+
+
+@dataclass(frozen=True)
+class Scan:
+    """One radar scan: energies ``e[b, s]`` in joules and the pose it was taken at (grid frame)."""
+
+    energy_j: np.ndarray
+    pose: Pose
+
+
+def validate_scan(scan: Scan, radar: RadarConfig, grid: Grid) -> np.ndarray:
+    """Return the energy matrix as float64, or raise ``ScanError`` naming the problem."""
+    e = np.asarray(scan.energy_j)
+    want = (radar.n_directions, radar.n_bins)
+    if e.shape != want:
+        raise ScanError(f"scan energy has shape {e.shape}, expected (N_rot, N_bins) = {want}")
+    if not np.issubdtype(e.dtype, np.number) or np.iscomplexobj(e):
+        raise ScanError(f"scan energy has dtype {e.dtype}, expected real numbers")
+    e = e.astype(float)
+    bad = ~np.isfinite(e)
+    if bad.any():
+        b, s = np.argwhere(bad)[0]
+        raise ScanError(f"scan energy e[{b}, {s}] = {e[b, s]} is not finite")
+    if (e < 0).any():
+        b, s = np.argwhere(e < 0)[0]
+        raise ScanError(f"scan energy e[{b}, {s}] = {e[b, s]} J is negative")
+    p = scan.pose
+    if not (math.isfinite(p.x_m) and math.isfinite(p.y_m) and math.isfinite(p.yaw_rad)):
+        raise ScanError(f"scan pose {p} is not finite")
+    if not grid.contains(p.x_m, p.y_m):
+        raise ScanError(
+            f"scan pose ({p.x_m}, {p.y_m}) m is outside the area "
+            f"[{grid.x_min_m}, {grid.x_max_m}] x [{grid.y_min_m}, {grid.y_max_m}] m"
+        )
+    return e
+
+
+def cell_llr(
+    radar: RadarConfig, fp: Footprint, energy_j: np.ndarray, paper_form: bool = False
+) -> np.ndarray:
+    """LLR_i of every footprint cell from one scan (B.2), vectorized over cells and beams."""
+    z = energy_j[:, fp.bins] / radar.noise_energy_j  # (N_rot, N_fp): bin s_i of every beam
+    x = fp.snr_update
+    np_ = radar.n_pulses
+    r0 = (z - 1.0) ** 2 * np_
+    r1 = (z - 1.0 - x) ** 2 * np_ / (1.0 + 2.0 * x)
+    if paper_form:
+        per_beam = r0 - r1
+    else:
+        per_beam = 0.5 * (r0 - r1) - 0.5 * np.log1p(2.0 * x)
+    return per_beam.sum(axis=0)
+
+
+class OccupancyGrid:
+    """Log-odds belief over the grid (prior l = 0, b = 0.5) updated scan by scan (B.2, B.4)."""
+
+    def __init__(
+        self,
+        grid: Grid,
+        radar: RadarConfig,
+        clamp: float = CLAMP_DEFAULT,
+        paper_form: bool = False,
+    ) -> None:
+        if not clamp > 0:
+            raise ValueError(f"clamp must be > 0, got {clamp!r}")
+        self.grid = grid
+        self.radar = radar
+        self.clamp = clamp
+        self.paper_form = paper_form
+        self.logodds = np.zeros(grid.shape)
+        self.observed = np.zeros(grid.shape, dtype=bool)
+        self._fp_cache: dict[tuple[float, float, float], Footprint] = {}
+
+    def footprint(self, pose: Pose) -> Footprint:
+        """Cached geometry of a scan position (yaw only matters for the ``front`` steering option)."""
+        yaw = pose.yaw_rad if self.radar.steering == "front" else 0.0
+        key = (round(pose.x_m, 6), round(pose.y_m, 6), round(yaw, 6))
+        fp = self._fp_cache.get(key)
+        if fp is None:
+            fp = footprint(self.radar, self.grid, Pose(pose.x_m, pose.y_m, yaw))
+            self._fp_cache[key] = fp
+        return fp
+
+    def update(self, scan: Scan) -> np.ndarray:
+        """Apply one scan; returns the per-footprint-cell LLR. Invalid scans raise and change nothing.
+
+        With the ``occlusion`` option, footprint cells whose line of sight crosses a believed
+        occupied cell (b > 0.5) are skipped (MODEL.md A.7).
+        """
+        energy = validate_scan(scan, self.radar, self.grid)
+        fp = self.footprint(scan.pose)
+        llr = cell_llr(self.radar, fp, energy, self.paper_form)
+        cells = fp.cells
+        if self.radar.occlusion:
+            vis = visible_cells(self.grid, self.map_hat(), (scan.pose.x_m, scan.pose.y_m), cells)
+            cells, llr = cells[vis], llr[vis]
+        flat = self.logodds.reshape(-1)
+        flat[cells] = np.clip(flat[cells] + llr, -self.clamp, self.clamp)
+        self.observed.reshape(-1)[cells] = True
+        return llr
+
+    @property
+    def belief(self) -> np.ndarray:
+        return sigmoid(self.logodds)
+
+    def map_hat(self) -> np.ndarray:
+        """MAP map: occupied iff b > 0.5 (b = 0.5 counts as free)."""
+        return self.logodds > 0.0
+
+    def entropy(self) -> float:
+        return float(binary_entropy(self.belief).sum())

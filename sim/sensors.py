@@ -1,0 +1,85 @@
+"""What the true world gives the UAV at a lattice point: radar scan (A.7), proximity verdict (E.1),
+target-detector statistic (C.6). Random draws come from per-step seeded streams, so the offline
+simulator and the live radar plugin produce identical measurements for the same (seed, step).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.math.detector import simulate_statistic
+from planner.math.grid import Grid
+from planner.math.los import los_clear, visible_cells
+from planner.math.moves import admissible_mask
+from planner.math.occupancy import Scan
+from planner.math.radar import Footprint, Pose, RadarConfig, footprint, mean_bin_snr, simulate_energy
+from sim.world import World
+
+STREAM_RADAR = 1
+STREAM_DETECTOR = 2
+
+
+def step_rng(seed: int, stream: int, step: int) -> np.random.Generator:
+    """Independent generator for (seed, stream, step): reproducible whatever else was drawn."""
+    return np.random.default_rng([int(seed), int(stream), int(step)])
+
+
+@dataclass(frozen=True)
+class Detection:
+    """Target-detector outcome at one position: the statistic and the truth behind it."""
+
+    statistic: float
+    n_samples: int
+    noncentrality: float
+    los: bool
+
+
+class WorldSensors:
+    """The true world as seen by the radar, the proximity sensor and the target detector."""
+
+    def __init__(self, world: World, radar: RadarConfig) -> None:
+        self.world = world
+        self.radar = radar
+        self.grid: Grid = world.grid
+        self.truth = world.occupancy()
+        self._truth_flat = self.truth.ravel()
+        self._fp: dict[tuple[float, float, float], Footprint] = {}
+
+    def _footprint(self, pose: Pose) -> Footprint:
+        yaw = pose.yaw_rad if self.radar.steering == "front" else 0.0
+        key = (round(pose.x_m, 6), round(pose.y_m, 6), round(yaw, 6))
+        if key not in self._fp:
+            self._fp[key] = footprint(self.radar, self.grid, Pose(pose.x_m, pose.y_m, yaw))
+        return self._fp[key]
+
+    def mean_snr(self, pose: Pose) -> np.ndarray:
+        """X_bs of the true map at ``pose`` (with the occlusion option, only visible scatterers)."""
+        fp = self._footprint(pose)
+        occupied = self._truth_flat
+        if self.radar.occlusion:
+            vis = visible_cells(self.grid, self.truth, (pose.x_m, pose.y_m), fp.cells)
+            occupied = occupied.copy()
+            occupied[fp.cells[~vis]] = False
+        return mean_bin_snr(self.radar, fp, occupied)
+
+    def scan(self, pose: Pose, rng: np.random.Generator) -> Scan:
+        return Scan(simulate_energy(self.radar, self.mean_snr(pose), rng), pose)
+
+    def proximity(self, x_m: float, y_m: float, hover: bool = False) -> np.ndarray:
+        """Admissible-move mask from the true map (the proximity radar's verdict)."""
+        return admissible_mask(self.grid, self.truth, x_m, y_m, hover)
+
+    def detection(self, x_m: float, y_m: float, rng: np.random.Generator) -> Detection:
+        """Draw the detector statistic with lambda(true d, true LOS); no target gives lambda = 0."""
+        lb = self.world.link_budget
+        tgt = self.world.target
+        if tgt is None:
+            lam, los = 0.0, False
+        else:
+            los = bool(los_clear(self.grid, self.truth, np.array([[x_m, y_m]]), (tgt.x_m, tgt.y_m))[0])
+            d = float(np.hypot(tgt.x_m - x_m, tgt.y_m - y_m))
+            lam = float(lb.noncentrality(d, los))
+        stat = float(simulate_statistic(lam, lb.n_samples, 1, rng)[0])
+        return Detection(stat, lb.n_samples, lam, los)

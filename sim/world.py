@@ -1,0 +1,101 @@
+"""Ground-truth worlds (YAML, pydantic-validated). Only ``sim`` reads them; the planner never does."""
+
+from __future__ import annotations
+
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from planner.math.detector import LinkBudget
+from planner.math.grid import Grid
+from planner.validation import load_model
+
+
+class Area(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    x_min_m: float = 0.0
+    x_max_m: float = 10.0
+    y_min_m: float = 0.0
+    y_max_m: float = 10.0
+    cell_m: float = Field(0.5, gt=0)
+
+    def grid(self) -> Grid:
+        return Grid(self.x_min_m, self.x_max_m, self.y_min_m, self.y_max_m, self.cell_m)
+
+
+class Box(BaseModel):
+    """Rectangular object: every cell whose centre lies in the inclusive ranges is occupied."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    name: str = ""
+    x_m: tuple[float, float]
+    y_m: tuple[float, float]
+
+    @field_validator("x_m", "y_m")
+    @classmethod
+    def _ordered(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if v[1] < v[0]:
+            raise ValueError(f"range must be [low, high], got {list(v)}")
+        return v
+
+
+class Point(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    x_m: float
+    y_m: float
+
+
+class World(BaseModel):
+    """Area, objects, and the (cooperative) target with its link budget."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    name: str = "world"
+    area: Area = Area()
+    objects: list[Box] = []
+    target: Point | None = None
+    link_budget: LinkBudget = LinkBudget()
+
+    @model_validator(mode="after")
+    def _inside(self) -> World:
+        g = self.area.grid()
+        for i, o in enumerate(self.objects):
+            if not (g.contains(o.x_m[0], o.y_m[0]) and g.contains(o.x_m[1], o.y_m[1])):
+                raise ValueError(f"objects[{i}] ({o.name or 'unnamed'}) x_m={list(o.x_m)} y_m={list(o.y_m)} "
+                                 "is not inside the area")
+        return self
+
+    @property
+    def grid(self) -> Grid:
+        return self.area.grid()
+
+    def occupancy(self) -> np.ndarray:
+        """True occupancy ``(nx, ny)`` bool (a copy)."""
+        return self._occupancy.copy()
+
+    @cached_property
+    def _occupancy(self) -> np.ndarray:
+        g = self.grid
+        cx, cy = g.centres_m()
+        occ = np.zeros(g.shape, dtype=bool)
+        eps = 1e-9
+        for o in self.objects:
+            occ |= (
+                (cx >= o.x_m[0] - eps) & (cx <= o.x_m[1] + eps) & (cy >= o.y_m[0] - eps) & (cy <= o.y_m[1] + eps)
+            )
+        return occ
+
+    def is_blocked(self, x_m: float, y_m: float) -> bool:
+        """Physics hook: outside the area or inside an occupied cell."""
+        g = self.grid
+        return (not g.contains(x_m, y_m)) or bool(self._occupancy[g.index(x_m, y_m)])
+
+
+def load_world(path: Path | str) -> World:
+    """Read and validate a world file; raises ``ConfigError`` naming the field and value."""
+    return load_model(World, path)
