@@ -66,8 +66,10 @@ class World(BaseModel):
         g = self.area.grid()
         for i, o in enumerate(self.objects):
             if not (g.contains(o.x_m[0], o.y_m[0]) and g.contains(o.x_m[1], o.y_m[1])):
-                raise ValueError(f"objects[{i}] ({o.name or 'unnamed'}) x_m={list(o.x_m)} y_m={list(o.y_m)} "
-                                 "is not inside the area")
+                raise ValueError(
+                    f"objects[{i}] ({o.name or 'unnamed'}) x_m={list(o.x_m)} y_m={list(o.y_m)} "
+                    "is not inside the area"
+                )
         return self
 
     @property
@@ -86,7 +88,10 @@ class World(BaseModel):
         eps = 1e-9
         for o in self.objects:
             occ |= (
-                (cx >= o.x_m[0] - eps) & (cx <= o.x_m[1] + eps) & (cy >= o.y_m[0] - eps) & (cy <= o.y_m[1] + eps)
+                (cx >= o.x_m[0] - eps)
+                & (cx <= o.x_m[1] + eps)
+                & (cy >= o.y_m[0] - eps)
+                & (cy <= o.y_m[1] + eps)
             )
         return occ
 

@@ -1,8 +1,8 @@
 """Target energy detector (MODEL.md C): threshold, P_FA, P_D (consistent real-sample pair), link budget.
 
-    P_FA(xi) = Q(N_s/2, xi/2) = chi2.sf(xi, N_s)            (eq. (pfa), shape N_s/2)
-    xi       = chi2.isf(P_FA*, N_s)                          (eq. (threshold))
-    P_D      = Q_{N_s/2}(sqrt(lambda), sqrt(xi)) = ncx2.sf(xi, N_s, lambda)   (eq. (pd))
+P_FA(xi) = Q(N_s/2, xi/2) = chi2.sf(xi, N_s)            (eq. (pfa), shape N_s/2)
+xi       = chi2.isf(P_FA*, N_s)                          (eq. (threshold))
+P_D      = Q_{N_s/2}(sqrt(lambda), sqrt(xi)) = ncx2.sf(xi, N_s, lambda)   (eq. (pd))
 """
 
 from __future__ import annotations

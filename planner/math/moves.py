@@ -30,7 +30,9 @@ def cell_free(grid: Grid, occupied: np.ndarray, x_m: float, y_m: float) -> bool:
     return not bool(occupied[grid.index(x_m, y_m)])
 
 
-def move_admissible(grid: Grid, occupied: np.ndarray, x_m: float, y_m: float, dx_m: float, dy_m: float) -> bool:
+def move_admissible(
+    grid: Grid, occupied: np.ndarray, x_m: float, y_m: float, dx_m: float, dy_m: float
+) -> bool:
     """Destination and intermediate cell free and inside the area (E.1). Hover needs a free cell."""
     dest_ok = cell_free(grid, occupied, x_m + dx_m, y_m + dy_m)
     return dest_ok and cell_free(grid, occupied, x_m + dx_m / 2.0, y_m + dy_m / 2.0)

@@ -60,19 +60,14 @@ def validate_scan(scan: Scan, radar: RadarConfig, grid: Grid) -> np.ndarray:
     return e
 
 
-def cell_llr(
-    radar: RadarConfig, fp: Footprint, energy_j: np.ndarray, paper_form: bool = False
-) -> np.ndarray:
+def cell_llr(radar: RadarConfig, fp: Footprint, energy_j: np.ndarray, paper_form: bool = False) -> np.ndarray:
     """LLR_i of every footprint cell from one scan (B.2), vectorized over cells and beams."""
     z = energy_j[:, fp.bins] / radar.noise_energy_j  # (N_rot, N_fp): bin s_i of every beam
     x = fp.snr_update
     np_ = radar.n_pulses
     r0 = (z - 1.0) ** 2 * np_
     r1 = (z - 1.0 - x) ** 2 * np_ / (1.0 + 2.0 * x)
-    if paper_form:
-        per_beam = r0 - r1
-    else:
-        per_beam = 0.5 * (r0 - r1) - 0.5 * np.log1p(2.0 * x)
+    per_beam = r0 - r1 if paper_form else 0.5 * (r0 - r1) - 0.5 * np.log1p(2.0 * x)
     return per_beam.sum(axis=0)
 
 

@@ -142,7 +142,9 @@ class RadarConfig(BaseModel):
         psi = np.pi * (f / self.carrier_hz) * np.sin(th)
         half = psi / 2.0
         with np.errstate(divide="ignore", invalid="ignore"):
-            af = np.where(np.abs(np.sin(half)) < 1e-12, 1.0, np.sin(self.nx * half) / (self.nx * np.sin(half)))
+            af = np.where(
+                np.abs(np.sin(half)) < 1e-12, 1.0, np.sin(self.nx * half) / (self.nx * np.sin(half))
+            )
         return self.n_ant * np.maximum(np.cos(th), 0.0) * af**2
 
     def gain_squared_band(self, th_rad: np.ndarray) -> np.ndarray:

@@ -1,0 +1,52 @@
+"""``radarnav roc``: detector ROC vs distance, simulated and theoretical (the paper's Fig. 4)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from planner.cli.common import floats, positive_int, write_json
+from planner.validation import ConfigError
+
+
+def cmd_roc(args: argparse.Namespace) -> int:
+    from planner.math.detector import LinkBudget
+    from planner.report.plots import plot_roc
+    from planner.roc import roc_curves
+
+    for p in args.pfa_grid:
+        if not 0.0 < p < 1.0:
+            raise ConfigError(f"--pfa-grid value {p} is outside (0, 1)")
+    link = LinkBudget()
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    with tqdm(total=len(args.distances), desc="roc", unit="distance", disable=args.quiet) as bar:
+        curves = roc_curves(link, args.distances, args.pfa_grid, args.trials, args.seed, bar.update)
+    write_json(
+        out / "roc.json",
+        {"n_samples": link.n_samples, "seed": args.seed, "curves": [c.as_dict() for c in curves]},
+    )
+    plot_roc(out / "roc.png", curves, link.n_samples)
+    i = int(np.argmin(np.abs(np.log(np.asarray(args.pfa_grid)) - np.log(1e-3))))
+    pd_at = ", ".join(f"{c.distance_m:g} m: {c.cdr_sim[i]:.3f}/{c.pd_theory[i]:.3f}" for c in curves)
+    print(
+        f"roc: {len(curves)} distances x {args.trials} trials; CDR sim/theory at FAR {args.pfa_grid[i]:.2g}: "
+        f"{pd_at} -> {out}"
+    )
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from planner.roc import DEFAULT_DISTANCES_M, DEFAULT_PFA_GRID
+
+    r = sub.add_parser("roc", help="detector ROC vs distance (paper Fig. 4)")
+    r.add_argument("--pfa-grid", type=floats, default=DEFAULT_PFA_GRID, help="comma-separated P_FA values")
+    r.add_argument("--distances", type=floats, default=DEFAULT_DISTANCES_M, help="comma-separated metres")
+    r.add_argument("--trials", type=positive_int, default=20_000, help="Monte Carlo trials per hypothesis")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--out", type=Path, required=True)
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=cmd_roc)
