@@ -16,7 +16,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/radarnav demo --out $(OUT)
+	$(BIN)/radarnav map --world missions/worlds/paper-room.yaml --array 10x10 --trajectory T1 --out $(OUT)/map
+	$(BIN)/radarnav roc --out $(OUT)/roc
 
 lint: $(STAMP)
 	$(BIN)/ruff check planner sim tests

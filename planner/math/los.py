@@ -15,7 +15,7 @@ from planner.math.grid import Grid
 def _crossing(p0: np.ndarray, p1: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Whether segments p0->p1 (``(..., 2)``) cross open boxes [lo, hi] (``(..., 2)``), broadcast."""
     d = p1 - p0
-    t0 = np.zeros(np.broadcast_shapes(p0.shape[:-1], lo.shape[:-1]))
+    t0 = np.zeros(np.broadcast_shapes(p0.shape[:-1], p1.shape[:-1], lo.shape[:-1]))
     t1 = np.ones_like(t0)
     inside = np.ones(t0.shape, dtype=bool)
     for k in range(2):
