@@ -41,7 +41,9 @@ def naive_update(og: OccupancyGrid, scan: Scan) -> None:
                 rel = (th - thetas[b] + math.pi) % (2 * math.pi) - math.pi
                 x = float(r.cell_snr(d, rel))
                 z = scan.energy_j[b, s] / en
-                llr += 0.5 * ((z - 1) ** 2 * np_ - (z - 1 - x) ** 2 * np_ / (1 + 2 * x)) - 0.5 * math.log1p(2 * x)
+                llr += 0.5 * ((z - 1) ** 2 * np_ - (z - 1 - x) ** 2 * np_ / (1 + 2 * x)) - 0.5 * math.log1p(
+                    2 * x
+                )
             og.logodds[ix, iy] = min(max(og.logodds[ix, iy] + llr, -og.clamp), og.clamp)
 
 

@@ -12,7 +12,9 @@ from planner.cli import main
 
 def test_roc_end_to_end(tmp_path: Path) -> None:
     out = tmp_path / "roc"
-    rc = main(["roc", "--distances", "10,15,25", "--trials", "4000", "--seed", "3", "--out", str(out), "--quiet"])
+    rc = main(
+        ["roc", "--distances", "10,15,25", "--trials", "4000", "--seed", "3", "--out", str(out), "--quiet"]
+    )
     assert rc == 0
     data = json.loads((out / "roc.json").read_text())
     assert [c["distance_m"] for c in data["curves"]] == [10.0, 15.0, 25.0]
@@ -28,8 +30,24 @@ def test_roc_end_to_end(tmp_path: Path) -> None:
 def test_map_end_to_end(tmp_path: Path) -> None:
     out = tmp_path / "map"
     proc = subprocess.run(
-        [sys.executable, "-m", "planner.cli", "map", "--array", "10x10", "--trajectory", "T2", "--seed", "1",
-         "--out", str(out)], capture_output=True, text=True, timeout=120, check=True,
+        [
+            sys.executable,
+            "-m",
+            "planner.cli",
+            "map",
+            "--array",
+            "10x10",
+            "--trajectory",
+            "T2",
+            "--seed",
+            "1",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
     )
     assert "error" in proc.stdout and str(out) in proc.stdout
     m = json.loads((out / "map.json").read_text())

@@ -46,7 +46,9 @@ def test_obstruction_loss_option() -> None:
     assert float(lb.noncentrality(10.0, crossed_cells=2)) == pytest.approx(199.06 * 10 ** (-0.6), rel=1e-3)
 
 
-@pytest.mark.parametrize(("n_s", "lam", "pfa"), [(200, 0.0, 0.01), (200, 88.5, 1e-3), (50, 20.0, 0.05), (10, 5.0, 0.1)])
+@pytest.mark.parametrize(
+    ("n_s", "lam", "pfa"), [(200, 0.0, 0.01), (200, 88.5, 1e-3), (50, 20.0, 0.05), (10, 5.0, 0.1)]
+)
 def test_monte_carlo_within_3_sigma(n_s: int, lam: float, pfa: float) -> None:
     trials = 40_000
     xi = float(threshold(pfa, n_s))

@@ -48,7 +48,12 @@ def test_gain_pattern(array: str, null_deg: float, hpbw_deg: float) -> None:
 
 @pytest.mark.parametrize(
     ("array", "d_m", "snr_db", "mid_db"),
-    [("4x4", 1.0, 22.8, 1.0), ("4x4", 3.0, 3.7, -18.1), ("10x10", 1.0, 30.7, 7.2), ("10x10", 3.0, 11.7, -11.9)],
+    [
+        ("4x4", 1.0, 22.8, 1.0),
+        ("4x4", 3.0, 3.7, -18.1),
+        ("10x10", 1.0, 30.7, 7.2),
+        ("10x10", 3.0, 11.7, -11.9),
+    ],
 )
 def test_snr_table_a8(array: str, d_m: float, snr_db: float, mid_db: float) -> None:
     r = RadarConfig(array=array)

@@ -47,7 +47,7 @@ def test_trajectories_are_13_admissible_moves(name: str) -> None:
     t = load_trajectory(name)
     assert len(t.moves) == 13
     x, y = t.start_m
-    for (nx_, ny_) in t.positions_m():
+    for nx_, ny_ in t.positions_m():
         assert move_admissible(w.grid, w.occupancy(), x, y, nx_ - x, ny_ - y)
         x, y = nx_, ny_
 
@@ -70,7 +70,9 @@ def test_10x10_maps_better_than_4x4_fig3() -> None:
     for array in ("4x4", "10x10"):
         radar = RadarConfig(array=array)
         rates = [
-            MapMetrics.of(map_along(w, radar, load_trajectory(t).positions_m(), seed), truth).error_rate_observed
+            MapMetrics.of(
+                map_along(w, radar, load_trajectory(t).positions_m(), seed), truth
+            ).error_rate_observed
             for t in ("T1", "T2", "T3")
             for seed in range(5)
         ]
