@@ -1,0 +1,69 @@
+"""The one guard every setpoint passes (geofence, believed-occupied cells, proximity verdict, altitude).
+
+``guard_setpoint`` is the only constructor of ``SafeSetpoint`` the service uses, and the setpoint
+streamer accepts nothing else. The move rule itself is ``planner.math.moves.move_admissible``
+(MODEL.md E.1), shared with the policy and the simulated proximity sensor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.math.grid import Grid
+from planner.math.moves import action_set, move_admissible
+
+
+class UnsafeSetpoint(ValueError):
+    """A setpoint the guard refused; the message names the rule and the point."""
+
+
+@dataclass(frozen=True)
+class SafeSetpoint:
+    """A grid point that passed the guard, with its altitude (positive up, metres)."""
+
+    x_m: float
+    y_m: float
+    altitude_m: float
+
+    def ned(self, origin_ned_m: tuple[float, float]) -> tuple[float, float, float]:
+        """Grid -> PX4 local NED (INTERFACES.md §1): north = o_n + x, east = o_e + y, down = -alt."""
+        return (origin_ned_m[0] + self.x_m, origin_ned_m[1] + self.y_m, -self.altitude_m)
+
+
+def guard_setpoint(
+    grid: Grid,
+    believed_occupied: np.ndarray,
+    from_m: tuple[float, float],
+    to_m: tuple[float, float],
+    altitude_m: float,
+    proximity: np.ndarray | None = None,
+    max_altitude_m: float = 3.0,
+) -> SafeSetpoint:
+    """Allow ``to_m`` only inside the geofence, not into or through a believed-occupied cell, not a move
+    the proximity verdict blocks, and at an altitude in (0, ``max_altitude_m``]. Holding the current
+    point (``to_m == from_m``) is allowed whenever the point itself is inside the geofence."""
+    if not (math.isfinite(altitude_m) and 0.0 < altitude_m <= max_altitude_m):
+        raise UnsafeSetpoint(f"altitude {altitude_m} m outside (0, {max_altitude_m}] m")
+    x, y = to_m
+    if not (math.isfinite(x) and math.isfinite(y) and grid.contains(x, y)):
+        raise UnsafeSetpoint(f"setpoint ({x}, {y}) m outside the geofence")
+    dx, dy = x - from_m[0], y - from_m[1]
+    if dx == 0.0 and dy == 0.0:
+        return SafeSetpoint(x, y, altitude_m)
+    moves = action_set(hover=False)
+    if (dx, dy) not in moves:
+        raise UnsafeSetpoint(
+            f"move ({from_m[0]}, {from_m[1]}) -> ({x}, {y}) m is not one of the 1 m lattice moves"
+        )
+    if not move_admissible(grid, believed_occupied, from_m[0], from_m[1], dx, dy):
+        raise UnsafeSetpoint(
+            f"move ({from_m[0]}, {from_m[1]}) -> ({x}, {y}) m enters or crosses a believed-occupied cell"
+        )
+    if proximity is not None and not bool(proximity[moves.index((dx, dy))]):
+        raise UnsafeSetpoint(
+            f"move ({from_m[0]}, {from_m[1]}) -> ({x}, {y}) m is blocked by the proximity sensor"
+        )
+    return SafeSetpoint(x, y, altitude_m)

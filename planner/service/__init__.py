@@ -1,0 +1,1 @@
+"""Service layer: asyncio I/O (MAVLink, Zenoh, files) around the pure estimator and policy."""

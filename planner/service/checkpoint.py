@@ -1,0 +1,57 @@
+"""Atomic run-directory checkpoint: write to a temporary file, fsync, rename, fsync the directory.
+
+A checkpoint that cannot be read is refused with a clear error, never silently replaced.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+CHECKPOINT_NAME = "checkpoint.json"
+FORMAT = "radarnav-checkpoint/1"
+
+
+class CheckpointError(RuntimeError):
+    """Corrupt, truncated or foreign checkpoint, or one that could not be written."""
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        with tmp.open("wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+        dfd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise CheckpointError(f"cannot write {path}: {exc.strerror or exc}") from exc
+
+
+def save_checkpoint(run_dir: Path, state: dict[str, Any]) -> None:
+    write_atomic(run_dir / CHECKPOINT_NAME, json.dumps({"format": FORMAT, **state}).encode())
+
+
+def load_checkpoint(run_dir: Path) -> dict[str, Any] | None:
+    """The checkpoint's state, ``None`` if there is none, ``CheckpointError`` if it is unusable."""
+    path = run_dir / CHECKPOINT_NAME
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_bytes())
+    except (OSError, ValueError) as exc:
+        raise CheckpointError(
+            f"{path} is corrupt or truncated ({exc}); refusing to start (move it away to start afresh)."
+        ) from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise CheckpointError(f"{path} is not a {FORMAT} checkpoint; refusing to start")
+    data.pop("format")
+    return data
