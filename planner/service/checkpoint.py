@@ -5,6 +5,7 @@ A checkpoint that cannot be read is refused with a clear error, never silently r
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from pathlib import Path
@@ -32,7 +33,8 @@ def write_atomic(path: Path, data: bytes) -> None:
         finally:
             os.close(dfd)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
         raise CheckpointError(f"cannot write {path}: {exc.strerror or exc}") from exc
 
 
