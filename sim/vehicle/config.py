@@ -1,0 +1,106 @@
+"""Configuration of the simulated vehicle (units in the field names)."""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from sim.vehicle import px4_modes
+from sim.vehicle.params import OBL_HOLD
+
+
+def parse_udp_address(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
+    """Parse ``udp:HOST:PORT``, ``HOST:PORT`` or ``PORT`` into ``(host, port)``."""
+    rest = text.strip()
+    for prefix in ("udpout:", "udpin:", "udp:", "udp://"):
+        if rest.startswith(prefix):
+            rest = rest[len(prefix) :].lstrip("/")
+            break
+    host, _, port_text = rest.rpartition(":")
+    host = host or default_host
+    port = int(port_text)
+    if not 0 <= port <= 65535:
+        raise ValueError(f"UDP port out of range: {port}")
+    return host, port
+
+
+class VehicleConfig(BaseModel):
+    """Everything configurable about one simulated vehicle.
+
+    Network defaults are those of PX4 SITL's onboard link: the vehicle sends to 127.0.0.1:14540
+    and listens on 14580. ``listen_port=0`` picks a free port (see ``Vehicle.listen_port``).
+    Flight-model values seed the PX4 parameters of the same meaning (named in each description);
+    at run time the parameters (settable over MAVLink) are authoritative.
+    """
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+    sysid: int = Field(1, ge=1, le=255)
+    compid: int = Field(1, ge=1, le=255)
+    remote_host: str = "127.0.0.1"
+    remote_port: int = Field(14540, ge=1, le=65535)
+    listen_host: str = "0.0.0.0"
+    listen_port: int = Field(14580, ge=0, le=65535)
+    gcs_host: str | None = None
+    gcs_port: int | None = Field(None, ge=1, le=65535)
+    accept_mavlink1: bool = False
+    signing_key: bytes | None = None
+    signing_link_id: int = Field(0, ge=0, le=255)
+
+    speedup: float = Field(1.0, gt=0.0, le=1000.0)
+    physics_rate_hz: float = Field(50.0, gt=0.0, le=1000.0)
+    tick_wall_s: float = Field(0.01, gt=0.0, le=0.1)
+
+    home_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    home_yaw_rad: float = 0.0
+    origin_lat_deg: float = Field(47.397742, ge=-89.0, le=89.0)
+    origin_lon_deg: float = Field(8.545594, ge=-180.0, le=180.0)
+    origin_alt_amsl_m: float = 488.0
+    boot_mode: str = "AUTO.LOITER"
+
+    max_speed_m_s: float = Field(2.0, gt=0.0, description="MPC_XY_VEL_MAX")
+    max_accel_m_s2: float = Field(2.0, gt=0.0, description="MPC_ACC_HOR")
+    max_climb_m_s: float = Field(1.5, gt=0.0, description="MPC_Z_VEL_MAX_UP")
+    max_descent_m_s: float = Field(1.0, gt=0.0, description="MPC_Z_VEL_MAX_DN")
+    max_vert_accel_m_s2: float = Field(2.0, gt=0.0, description="MPC_ACC_UP_MAX / MPC_ACC_DOWN_MAX")
+    takeoff_speed_m_s: float = Field(1.5, gt=0.0, description="MPC_TKO_SPEED")
+    land_speed_m_s: float = Field(0.7, gt=0.0, description="MPC_LAND_SPEED")
+    max_yaw_rate_deg_s: float = Field(60.0, gt=0.0, description="MPC_YAWRAUTO_MAX")
+    takeoff_alt_m: float = Field(2.5, ge=0.0, description="MIS_TAKEOFF_ALT")
+    acceptance_radius_m: float = Field(0.2, gt=0.0, description="NAV_ACC_RAD (PX4 default 10)")
+    offboard_loss_timeout_s: float = Field(1.0, ge=0.0, description="COM_OF_LOSS_T")
+    offboard_loss_action: int = Field(OBL_HOLD, ge=0, le=7, description="COM_OBL_RC_ACT (5 = Hold)")
+    disarm_land_s: float = Field(2.0, description="COM_DISARM_LAND (<0 disables)")
+    disarm_preflight_s: float = Field(10.0, description="COM_DISARM_PRFLT (<0 disables)")
+    rtl_return_alt_m: float = Field(5.0, ge=0.0, description="RTL_RETURN_ALT (PX4 default 60)")
+
+    settle_tolerance_m: float = Field(0.02, gt=0.0)
+    settle_speed_m_s: float = Field(0.02, gt=0.0)
+    settle_yaw_tolerance_rad: float = Field(math.radians(2.0), gt=0.0)
+    battery_cells: int = Field(4, ge=1, le=10)
+    battery_drain_pct_per_min: float = Field(1.0, ge=0.0)
+
+    @field_validator("signing_key")
+    @classmethod
+    def _key_is_32_bytes(cls, key: bytes | None) -> bytes | None:
+        if key is not None and len(key) != 32:
+            raise ValueError("MAVLink 2 signing key must be 32 bytes")
+        return key
+
+    @field_validator("boot_mode")
+    @classmethod
+    def _known_mode(cls, name: str) -> str:
+        return px4_modes.mode_by_name(name).name
+
+    @property
+    def remote(self) -> tuple[str, int]:
+        """The configured remote (host, port) telemetry is sent to."""
+        return self.remote_host, self.remote_port
+
+    @property
+    def gcs(self) -> tuple[str, int] | None:
+        """The optional GCS telemetry output (host, port)."""
+        if self.gcs_port is None:
+            return None
+        return (self.gcs_host or "127.0.0.1", self.gcs_port)

@@ -1,0 +1,667 @@
+"""Flight logic of the simulated vehicle: PX4-like modes, arming, takeoff/land/RTL, offboard rules,
+landing detection, collisions and the point-mass physics step.
+
+Pure logic (no sockets, no clocks): every method takes the simulation time ``now`` in seconds.
+The I/O layer (:mod:`sim.vehicle.vehicle`) turns MAVLink into calls of this class and its state into
+telemetry. Outgoing notices (STATUSTEXT) go through the ``notify`` callback.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+from sim.vehicle import dynamics, px4_modes
+from sim.vehicle.params import (
+    OBL_ALTITUDE,
+    OBL_DISARM,
+    OBL_HOLD,
+    OBL_LAND,
+    OBL_POSITION,
+    OBL_RETURN,
+    OBL_STABILIZED,
+    OBL_TERMINATE,
+    ParamStore,
+)
+from sim.vehicle.px4_modes import Px4Mode
+
+log = logging.getLogger("radarnav.sim")
+
+BlockedFn = Callable[[float, float], bool]
+NotifyFn = Callable[[int, str], None]
+
+SEVERITY_CRITICAL = 2
+SEVERITY_WARNING = 4
+SEVERITY_NOTICE = 5
+SEVERITY_INFO = 6
+
+LIFTOFF_M = 0.05
+"""Height above ground at which the vehicle counts as in the air."""
+GROUND_EPS_M = 0.01
+"""A vertical target this close to the ground (or below) means "stay on / go to the ground"."""
+TAKEOFF_ACCEPT_M = 0.1
+"""Vertical distance to the takeoff altitude at which AUTO.TAKEOFF hands over to AUTO.LOITER."""
+RTL_ACCEPT_M = 0.1
+"""Distance at which an RTL phase (climb, return) is complete."""
+OFFBOARD_RATE_WINDOW_S = 1.0
+OFFBOARD_MIN_RATE_HZ = 2.0
+TARGET_CHANGE_M = 0.001
+"""A position target moving more than this starts a new settle cycle."""
+
+HOLD_MODES = frozenset(
+    {"AUTO.LOITER", "POSCTL", "ALTCTL", "MANUAL", "STABILIZED", "ACRO", "AUTO.READY", "AUTO.FOLLOW_TARGET"}
+)
+
+OBL_ACTION_MODE = {
+    OBL_POSITION: "POSCTL",
+    OBL_ALTITUDE: "ALTCTL",
+    OBL_STABILIZED: "STABILIZED",
+    OBL_RETURN: "AUTO.RTL",
+    OBL_LAND: "AUTO.LAND",
+    OBL_HOLD: "AUTO.LOITER",
+}
+
+
+class LandedState(IntEnum):
+    """MAV_LANDED_STATE values."""
+
+    UNDEFINED = 0
+    ON_GROUND = 1
+    IN_AIR = 2
+    TAKEOFF = 3
+    LANDING = 4
+
+
+class MavResult(IntEnum):
+    """MAV_RESULT values."""
+
+    ACCEPTED = 0
+    TEMPORARILY_REJECTED = 1
+    DENIED = 2
+    UNSUPPORTED = 3
+    FAILED = 4
+    IN_PROGRESS = 5
+
+
+class RtlPhase(IntEnum):
+    """Phases of AUTO.RTL."""
+
+    CLIMB = 0
+    RETURN = 1
+    LAND = 2
+
+
+@dataclass
+class OffboardSetpoint:
+    """Latest SET_POSITION_TARGET_* content in local NED; NaN = not used."""
+
+    north: float = math.nan
+    east: float = math.nan
+    down: float = math.nan
+    vn: float = math.nan
+    ve: float = math.nan
+    vd: float = math.nan
+    yaw: float = math.nan
+    yaw_rate: float = math.nan
+
+
+@dataclass(frozen=True)
+class SettledPose:
+    """The pose at which the vehicle came to rest on its position target."""
+
+    seq: int
+    north_m: float
+    east_m: float
+    down_m: float
+    yaw_rad: float
+    sim_time_s: float
+
+
+@dataclass(frozen=True)
+class Collision:
+    """A blocked move: where the vehicle stopped and where it tried to go."""
+
+    count: int
+    stopped_ned_m: tuple[float, float, float]
+    blocked_ne_m: tuple[float, float]
+    sim_time_s: float
+
+
+@dataclass
+class Guidance:
+    """What the controller tracks this step (position or velocity per axis group, and yaw)."""
+
+    h_pos: tuple[float, float] | None = None
+    h_vel: tuple[float, float] | None = None
+    v_pos: float | None = None
+    v_vel: float | None = None
+    max_up: float = 1.0
+    yaw: float | None = None
+    yaw_rate: float | None = None
+
+
+@dataclass
+class _Offboard:
+    setpoint: OffboardSetpoint | None = None
+    times: deque[float] = field(default_factory=lambda: deque(maxlen=64))
+    last_time: float = -math.inf
+
+
+class Flight:
+    """State machine and physics of one simulated multicopter."""
+
+    def __init__(
+        self,
+        params: ParamStore,
+        home_ned_m: tuple[float, float, float],
+        home_yaw_rad: float,
+        boot_mode: str,
+        notify: NotifyFn,
+        is_blocked: BlockedFn | None = None,
+        settle_tolerance_m: float = 0.02,
+        settle_speed_m_s: float = 0.02,
+        settle_yaw_tolerance_rad: float = math.radians(2.0),
+    ) -> None:
+        self.params = params
+        self.notify = notify
+        self.is_blocked = is_blocked
+        self.settle_tolerance_m = settle_tolerance_m
+        self.settle_speed_m_s = settle_speed_m_s
+        self.settle_yaw_tolerance_rad = settle_yaw_tolerance_rad
+        self.ground_down_m = home_ned_m[2]
+        self.boot_mode = px4_modes.mode_by_name(boot_mode)
+        self.refuse_arm = False
+        self.refuse_offboard = False
+        self.collisions = 0
+        self.settle_seq = 0
+        self.settled_listeners: list[Callable[[SettledPose], None]] = []
+        self.collision_listeners: list[Callable[[Collision], None]] = []
+        self.state_listeners: list[Callable[[], None]] = []
+        self.home_ned_m = home_ned_m
+        self.home_yaw_rad = home_yaw_rad
+        self._reset(home_ned_m, home_yaw_rad)
+
+    # ------------------------------------------------------------------ state
+
+    def _reset(self, pos: tuple[float, float, float], yaw: float) -> None:
+        """Power-on state: landed and disarmed at ``pos``, boot mode."""
+        self.pos: tuple[float, float, float] = (pos[0], pos[1], self.ground_down_m)
+        self.vel: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self.accel: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self.yaw = dynamics.wrap_pi(yaw)
+        self.yaw_rate = 0.0
+        self.armed = False
+        self.in_air = False
+        self.has_flown = False
+        self.landed_timer_s = 0.0
+        self.mode: Px4Mode = self.boot_mode
+        self.offboard = _Offboard()
+        self.settled = False
+        self._hold = self.pos
+        self._hold_yaw = self.yaw
+        self._takeoff_down = self.pos[2]
+        self._rtl_phase = RtlPhase.LAND
+        self._rtl_down = self.pos[2]
+        self._collision_latch: tuple[object, ...] | None = None
+        self._now = 0.0
+        self._last_target: tuple[float, float, float] | None = None
+
+    @property
+    def mode_name(self) -> str:
+        """PX4 name of the current mode."""
+        return self.mode.name
+
+    @property
+    def altitude_m(self) -> float:
+        """Height above the ground (home) level."""
+        return self.ground_down_m - self.pos[2]
+
+    @property
+    def landed_state(self) -> LandedState:
+        """MAV_LANDED_STATE as PX4's land detector would report it."""
+        if not self.in_air:
+            return LandedState.ON_GROUND
+        if self.mode.name == "AUTO.TAKEOFF":
+            return LandedState.TAKEOFF
+        if self._landing():
+            return LandedState.LANDING
+        return LandedState.IN_AIR
+
+    def _landing(self) -> bool:
+        name = self.mode.name
+        return name == "AUTO.LAND" or (name == "AUTO.RTL" and self._rtl_phase == RtlPhase.LAND)
+
+    def _changed(self) -> None:
+        for listener in list(self.state_listeners):
+            listener()
+
+    # ------------------------------------------------------------------ modes
+
+    def _enter(self, mode: Px4Mode | str, reason: str) -> None:
+        """Switch to ``mode`` (no checks) and set up its targets."""
+        new = mode if isinstance(mode, Px4Mode) else px4_modes.mode_by_name(mode)
+        if new.name == self.mode.name:
+            return
+        log.info("mode %s -> %s (%s)", self.mode.name, new.name, reason)
+        self.mode = new
+        self._collision_latch = None
+        stop = self._stopping_point()
+        if new.name in HOLD_MODES or new.name in ("AUTO.LAND", "AUTO.MISSION"):
+            self._hold = stop
+            self._hold_yaw = self.yaw
+        elif new.name == "AUTO.RTL":
+            self._start_rtl(stop)
+        self._changed()
+
+    def _stopping_point(self) -> tuple[float, float, float]:
+        if not self.in_air:
+            return self.pos
+        n, e = dynamics.stopping_point(self.pos[:2], self.vel[:2], self.params.value("MPC_ACC_HOR"))
+        (d,) = dynamics.stopping_point(self.pos[2:], self.vel[2:], self.params.value("MPC_ACC_UP_MAX"))
+        return n, e, min(d, self.ground_down_m)
+
+    def _start_rtl(self, stop: tuple[float, float, float]) -> None:
+        self._hold = stop
+        self._hold_yaw = self.yaw
+        if not self.in_air:
+            self._rtl_phase = RtlPhase.LAND
+            return
+        self._rtl_phase = RtlPhase.CLIMB
+        self._rtl_down = min(stop[2], self.ground_down_m - self.params.value("RTL_RETURN_ALT"))
+
+    def offboard_signal_ok(self, now: float) -> bool:
+        """True when setpoints arrived at > 2 Hz over the last second and the latest is fresh."""
+        recent = [t for t in self.offboard.times if now - OFFBOARD_RATE_WINDOW_S < t <= now + 1.0]
+        fresh = now - self.offboard.last_time <= self.params.value("COM_OF_LOSS_T")
+        return fresh and len(recent) > OFFBOARD_MIN_RATE_HZ * OFFBOARD_RATE_WINDOW_S
+
+    def set_mode(self, mode: Px4Mode, now: float) -> MavResult:
+        """Handle a mode-change request (DO_SET_MODE); returns the MAV_RESULT."""
+        if mode.name == self.mode.name:
+            return MavResult.ACCEPTED
+        if mode.name == "OFFBOARD":
+            return self._request_offboard(now)
+        if mode.name == "AUTO.TAKEOFF":
+            return self.takeoff(None)
+        if mode.name == "AUTO.MISSION":
+            self.notify(SEVERITY_CRITICAL, "Mode switch rejected: no valid mission")
+            return MavResult.DENIED
+        self._enter(mode, "commanded")
+        return MavResult.ACCEPTED
+
+    def _request_offboard(self, now: float) -> MavResult:
+        if self.refuse_offboard:
+            self.notify(SEVERITY_CRITICAL, "Switching to Offboard is refused")
+            return MavResult.TEMPORARILY_REJECTED
+        if not self.offboard_signal_ok(now) or self.offboard.setpoint is None:
+            self.notify(SEVERITY_CRITICAL, "Switching to Offboard is currently not available")
+            return MavResult.TEMPORARILY_REJECTED
+        self._enter("OFFBOARD", "commanded")
+        return MavResult.ACCEPTED
+
+    def set_mode_external(self, name: str) -> None:
+        """Mode change by a pilot / RC (no checks, no ACK)."""
+        mode = px4_modes.mode_by_name(name)
+        if mode.name == "AUTO.TAKEOFF":
+            self.takeoff(None)
+        else:
+            self._enter(mode, "external")
+
+    # ------------------------------------------------------------------ commands
+
+    def arm(self, force: bool = False) -> MavResult:
+        """Arm (MAV_CMD_COMPONENT_ARM_DISARM p1=1)."""
+        if self.armed:
+            return MavResult.ACCEPTED
+        if self.refuse_arm and not force:
+            self.notify(SEVERITY_CRITICAL, "Arming denied: pre-flight checks failed")
+            return MavResult.TEMPORARILY_REJECTED
+        self.armed = True
+        self.has_flown = self.in_air
+        self.landed_timer_s = 0.0
+        if not self.in_air:
+            self.home_ned_m = self.pos
+            self.home_yaw_rad = self.yaw
+        log.info("armed (mode %s)", self.mode.name)
+        self.notify(SEVERITY_INFO, "Armed by external command")
+        self._changed()
+        return MavResult.ACCEPTED
+
+    def disarm(self, force: bool = False, reason: str = "external command") -> MavResult:
+        """Disarm; refused in the air unless forced (PX4 magic 21196)."""
+        if not self.armed:
+            return MavResult.ACCEPTED
+        if self.in_air and not force:
+            self.notify(SEVERITY_CRITICAL, "Disarming denied: not landed")
+            return MavResult.TEMPORARILY_REJECTED
+        self.armed = False
+        log.info("disarmed (%s)", reason)
+        self.notify(SEVERITY_INFO, f"Disarmed by {reason}"[:50])
+        if self.in_air:
+            self._fall_to_ground()
+        self._changed()
+        return MavResult.ACCEPTED
+
+    def _fall_to_ground(self) -> None:
+        log.warning("vehicle fell to the ground at N=%.2f E=%.2f", self.pos[0], self.pos[1])
+        self.pos = (self.pos[0], self.pos[1], self.ground_down_m)
+        self.vel = (0.0, 0.0, 0.0)
+        self.in_air = False
+
+    def takeoff(self, altitude_m: float | None) -> MavResult:
+        """AUTO.TAKEOFF to ``altitude_m`` above ground (MIS_TAKEOFF_ALT if None or not > 0)."""
+        if altitude_m is None or not math.isfinite(altitude_m) or altitude_m <= 0.0:
+            altitude_m = self.params.value("MIS_TAKEOFF_ALT")
+        stop = self._stopping_point()
+        self._hold = (stop[0], stop[1], self.ground_down_m - altitude_m)
+        self._hold_yaw = self.yaw
+        self._takeoff_down = self._hold[2]
+        if self.mode.name != "AUTO.TAKEOFF":
+            log.info("mode %s -> AUTO.TAKEOFF (takeoff to %.2f m)", self.mode.name, altitude_m)
+            self.mode = px4_modes.mode_by_name("AUTO.TAKEOFF")
+            self._collision_latch = None
+            self._changed()
+        return MavResult.ACCEPTED
+
+    def land(self) -> MavResult:
+        """AUTO.LAND at the current position."""
+        self._enter("AUTO.LAND", "land command")
+        return MavResult.ACCEPTED
+
+    def return_to_launch(self) -> MavResult:
+        """AUTO.RTL: climb to RTL_RETURN_ALT, fly home, land."""
+        self._enter("AUTO.RTL", "RTL command")
+        return MavResult.ACCEPTED
+
+    def reposition(self, north: float, east: float, down: float | None, yaw: float | None) -> MavResult:
+        """Fly to a local NED point and hold there (DO_REPOSITION); only in the air."""
+        if not (self.armed and self.in_air):
+            return MavResult.TEMPORARILY_REJECTED
+        self._enter("AUTO.LOITER", "reposition")
+        target_down = self.pos[2] if down is None else min(down, self.ground_down_m)
+        self._hold = (north, east, target_down)
+        if yaw is not None:
+            self._hold_yaw = dynamics.wrap_pi(yaw)
+        return MavResult.ACCEPTED
+
+    def on_setpoint(self, setpoint: OffboardSetpoint, now: float) -> None:
+        """A SET_POSITION_TARGET_* arrived (proof of life for OFFBOARD)."""
+        self.offboard.setpoint = setpoint
+        self.offboard.times.append(now)
+        self.offboard.last_time = max(self.offboard.last_time, now)
+
+    def reboot(self) -> None:
+        """Reboot: disarmed, landed below the current position, boot mode, setpoints forgotten."""
+        log.info("reboot (was %s, %s)", self.mode.name, "armed" if self.armed else "disarmed")
+        pos, yaw = self.pos, self.yaw
+        self._reset(pos, yaw)
+        self._changed()
+
+    # ------------------------------------------------------------------ physics step
+
+    def step(self, dt: float, now: float) -> None:
+        """Advance the vehicle by ``dt`` seconds of sim time ending at ``now``."""
+        self._now = now
+        self._check_offboard_loss(now)
+        if not self.armed:
+            self.vel = (0.0, 0.0, 0.0)
+            self.accel = (0.0, 0.0, 0.0)
+            self.yaw_rate = 0.0
+            self._update_settled(None, None, now)
+            return
+        guidance = self._guidance()
+        if not self.in_air and not self._wants_liftoff(guidance):
+            self.vel, self.accel, self.yaw_rate = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0
+        else:
+            self._integrate(guidance, dt)
+            self._detect_ground(guidance)
+        self._update_mode_progress()
+        self._auto_disarm(dt)
+        target = self._position_target(guidance)
+        self._update_settled(target, guidance.yaw, now)
+
+    def _check_offboard_loss(self, now: float) -> None:
+        if self.mode.name != "OFFBOARD":
+            return
+        if now - self.offboard.last_time <= self.params.value("COM_OF_LOSS_T"):
+            return
+        action = self.params.int_value("COM_OBL_RC_ACT")
+        if action in (OBL_TERMINATE, OBL_DISARM):
+            self.notify(SEVERITY_CRITICAL, "Failsafe: offboard lost, disarming")
+            self._enter("AUTO.LOITER", "offboard loss")
+            self.disarm(force=True, reason="offboard loss failsafe")
+            return
+        target = OBL_ACTION_MODE.get(action, "AUTO.LOITER")
+        self.notify(SEVERITY_CRITICAL, f"Failsafe: offboard lost, activating {target}")
+        self._enter(target, "offboard loss")
+
+    def _guidance(self) -> Guidance:
+        p = self.params
+        g = Guidance(max_up=p.value("MPC_Z_VEL_MAX_UP"), yaw=self._hold_yaw)
+        name = self.mode.name
+        if name == "OFFBOARD":
+            self._offboard_guidance(g)
+        elif name == "AUTO.TAKEOFF":
+            g.h_pos, g.v_pos = self._hold[:2], self._takeoff_down
+            g.max_up = min(p.value("MPC_TKO_SPEED"), p.value("MPC_Z_VEL_MAX_UP"))
+        elif name == "AUTO.LAND":
+            g.h_pos, g.v_vel = self._hold[:2], p.value("MPC_LAND_SPEED")
+        elif name == "AUTO.RTL":
+            self._rtl_guidance(g)
+        else:
+            g.h_pos, g.v_pos = self._hold[:2], self._hold[2]
+        return g
+
+    def _offboard_guidance(self, g: Guidance) -> None:
+        sp = self.offboard.setpoint or OffboardSetpoint()
+        if math.isfinite(sp.north) and math.isfinite(sp.east):
+            g.h_pos = (sp.north, sp.east)
+        elif math.isfinite(sp.vn) and math.isfinite(sp.ve):
+            g.h_vel = (sp.vn, sp.ve)
+        else:
+            g.h_vel = (0.0, 0.0)
+        if math.isfinite(sp.down):
+            g.v_pos = min(sp.down, self.ground_down_m)
+        elif math.isfinite(sp.vd):
+            g.v_vel = sp.vd
+        else:
+            g.v_vel = 0.0
+        if math.isfinite(sp.yaw):
+            g.yaw = dynamics.wrap_pi(sp.yaw)
+        elif math.isfinite(sp.yaw_rate):
+            g.yaw, g.yaw_rate = None, sp.yaw_rate
+        else:
+            g.yaw = self.yaw
+
+    def _rtl_guidance(self, g: Guidance) -> None:
+        home = self.home_ned_m
+        if self._rtl_phase == RtlPhase.CLIMB:
+            g.h_pos, g.v_pos = self._hold[:2], self._rtl_down
+        elif self._rtl_phase == RtlPhase.RETURN:
+            g.h_pos, g.v_pos = (home[0], home[1]), self._rtl_down
+        else:
+            g.h_pos, g.v_vel = (home[0], home[1]), self.params.value("MPC_LAND_SPEED")
+            if not self.in_air:
+                g.h_pos = self.pos[:2]
+
+    def _wants_liftoff(self, g: Guidance) -> bool:
+        if g.v_pos is not None:
+            return g.v_pos < self.ground_down_m - GROUND_EPS_M
+        return g.v_vel is not None and g.v_vel < 0.0
+
+    def _integrate(self, g: Guidance, dt: float) -> None:
+        old_vel = self.vel
+        n_e, v_ne = self._horizontal(g, dt)
+        d, vd = self._vertical(g, dt)
+        n_e, v_ne = self._collide(g, n_e, v_ne, d)
+        self.pos = (n_e[0], n_e[1], d)
+        self.vel = (v_ne[0], v_ne[1], vd)
+        self.accel = tuple((v1 - v0) / dt for v0, v1 in zip(old_vel, self.vel, strict=True))  # type: ignore[assignment]
+        self._turn(g, dt)
+
+    def _horizontal(self, g: Guidance, dt: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        vmax, amax = self.params.value("MPC_XY_VEL_MAX"), self.params.value("MPC_ACC_HOR")
+        pos, vel = self.pos[:2], self.vel[:2]
+        if g.h_pos is not None:
+            return dynamics.approach(pos, vel, g.h_pos, vmax, amax, dt)
+        target = dynamics.limit_norm(g.h_vel or (0.0, 0.0), vmax)
+        return dynamics.track_velocity(pos, vel, target, amax, dt)
+
+    def _vertical(self, g: Guidance, dt: float) -> tuple[float, float]:
+        p = self.params
+        max_dn = p.value("MPC_Z_VEL_MAX_DN")
+        down, vd = self.pos[2], self.vel[2]
+        if g.v_pos is not None:
+            up = g.v_pos < down
+            amax = p.value("MPC_ACC_UP_MAX") if up else p.value("MPC_ACC_DOWN_MAX")
+            down, vd = dynamics.approach_vertical(down, vd, g.v_pos, g.max_up, max_dn, amax, dt)
+        else:
+            target = max(-g.max_up, min(max_dn, g.v_vel or 0.0))
+            (down,), (vd,) = dynamics.track_velocity(
+                (down,), (vd,), (target,), p.value("MPC_ACC_DOWN_MAX"), dt
+            )
+        if down >= self.ground_down_m:
+            down, vd = self.ground_down_m, 0.0
+        return down, vd
+
+    def _turn(self, g: Guidance, dt: float) -> None:
+        rate = math.radians(self.params.value("MPC_YAWRAUTO_MAX"))
+        if g.yaw is not None:
+            self.yaw, self.yaw_rate = dynamics.approach_yaw(self.yaw, g.yaw, rate, dt)
+        elif g.yaw_rate is not None:
+            self.yaw_rate = max(-rate, min(rate, g.yaw_rate))
+            self.yaw = dynamics.wrap_pi(self.yaw + self.yaw_rate * dt)
+
+    def _command_key(self, g: Guidance) -> tuple[object, ...]:
+        if g.h_pos is not None:
+            return (self.mode.name, "pos", round(g.h_pos[0], 4), round(g.h_pos[1], 4))
+        vel = g.h_vel or (0.0, 0.0)
+        return (self.mode.name, "vel", round(vel[0], 4), round(vel[1], 4))
+
+    def _collide(
+        self, g: Guidance, n_e: tuple[float, ...], v_ne: tuple[float, ...], down: float
+    ) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """Apply the world: a move into a blocked point stops the vehicle at its last free position."""
+        old = self.pos[:2]
+        key = self._command_key(g)
+        if self._collision_latch is not None:
+            if self._collision_latch == key:
+                return old, (0.0, 0.0)
+            self._collision_latch = None
+        if self.is_blocked is None or tuple(n_e) == old:
+            return n_e, v_ne
+        if not self.is_blocked(n_e[0], n_e[1]) or self.is_blocked(old[0], old[1]):
+            return n_e, v_ne
+        self._collision_latch = key
+        self.collisions += 1
+        self._report_collision((old[0], old[1], down), (n_e[0], n_e[1]))
+        return old, (0.0, 0.0)
+
+    def _report_collision(self, stopped: tuple[float, float, float], blocked: tuple[float, float]) -> None:
+        log.warning(
+            "collision #%d: stopped at N=%.2f E=%.2f, blocked at N=%.2f E=%.2f",
+            self.collisions,
+            stopped[0],
+            stopped[1],
+            blocked[0],
+            blocked[1],
+        )
+        self.notify(SEVERITY_WARNING, f"collision at N{blocked[0]:.2f} E{blocked[1]:.2f}: stopped")
+        event = Collision(self.collisions, stopped, blocked, self._now)
+        for listener in list(self.collision_listeners):
+            listener(event)
+
+    def _detect_ground(self, g: Guidance) -> None:
+        at_ground = self.pos[2] >= self.ground_down_m - 1e-4
+        if not self.in_air:
+            if self.altitude_m > LIFTOFF_M:
+                self.in_air = True
+                self.has_flown = True
+                log.info("in air (mode %s)", self.mode.name)
+                self._changed()
+            return
+        if at_ground and not self._wants_liftoff(g):
+            self.pos = (self.pos[0], self.pos[1], self.ground_down_m)
+            self.vel = (0.0, 0.0, 0.0)
+            self.in_air = False
+            self.landed_timer_s = 0.0
+            log.info("landed at N=%.2f E=%.2f (mode %s)", self.pos[0], self.pos[1], self.mode.name)
+            self.notify(SEVERITY_INFO, "Landing detected")
+            self._changed()
+
+    def _update_mode_progress(self) -> None:
+        name = self.mode.name
+        if (
+            name == "AUTO.TAKEOFF"
+            and self.in_air
+            and abs(self.pos[2] - self._takeoff_down) < TAKEOFF_ACCEPT_M
+        ):
+            self.notify(SEVERITY_INFO, "Takeoff complete")
+            self._hold_yaw = self.yaw
+            log.info("mode AUTO.TAKEOFF -> AUTO.LOITER (takeoff altitude reached)")
+            self.mode = px4_modes.mode_by_name("AUTO.LOITER")
+            self._changed()
+        elif name == "AUTO.RTL":
+            self._rtl_progress()
+
+    def _rtl_progress(self) -> None:
+        if self._rtl_phase == RtlPhase.CLIMB and abs(self.pos[2] - self._rtl_down) < RTL_ACCEPT_M:
+            self._rtl_phase = RtlPhase.RETURN
+            log.info("RTL: return altitude reached, returning home")
+        elif self._rtl_phase == RtlPhase.RETURN:
+            home = self.home_ned_m
+            dist = math.hypot(self.pos[0] - home[0], self.pos[1] - home[1])
+            if dist < RTL_ACCEPT_M and dynamics.norm(self.vel[:2]) < 0.2:
+                self._rtl_phase = RtlPhase.LAND
+                log.info("RTL: home reached, landing")
+                self._changed()
+
+    def _auto_disarm(self, dt: float) -> None:
+        if self.in_air or not self.armed:
+            self.landed_timer_s = 0.0
+            return
+        self.landed_timer_s += dt
+        limit = self.params.value("COM_DISARM_LAND" if self.has_flown else "COM_DISARM_PRFLT")
+        if limit >= 0.0 and self.landed_timer_s >= max(limit, dt):
+            reason = "auto disarm after landing" if self.has_flown else "auto disarm preflight"
+            self.disarm(force=True, reason=reason)
+
+    # ------------------------------------------------------------------ settling
+
+    def _position_target(self, g: Guidance) -> tuple[float, float, float] | None:
+        if g.h_pos is None or g.v_pos is None:
+            return None
+        return (g.h_pos[0], g.h_pos[1], g.v_pos)
+
+    def _update_settled(
+        self, target: tuple[float, float, float] | None, yaw_target: float | None, now: float
+    ) -> None:
+        if target is not None and self._last_target is not None:
+            moved = dynamics.norm([a - b for a, b in zip(target, self._last_target, strict=True)])
+            if moved > TARGET_CHANGE_M:
+                self.settled = False
+        self._last_target = target
+        ok = self._is_at(target, yaw_target)
+        if ok and not self.settled:
+            self.settled = True
+            self.settle_seq += 1
+            pose = SettledPose(self.settle_seq, *self.pos, self.yaw, now)
+            log.debug("settled #%d at %s", pose.seq, pose)
+            for listener in list(self.settled_listeners):
+                listener(pose)
+        elif not ok:
+            self.settled = False
+
+    def _is_at(self, target: tuple[float, float, float] | None, yaw_target: float | None) -> bool:
+        if target is None or not (self.armed and self.in_air):
+            return False
+        err = dynamics.norm([a - b for a, b in zip(self.pos, target, strict=True)])
+        if err > self.settle_tolerance_m or dynamics.norm(self.vel) > self.settle_speed_m_s:
+            return False
+        if yaw_target is None:
+            return True
+        return abs(dynamics.wrap_pi(yaw_target - self.yaw)) <= self.settle_yaw_tolerance_rad
