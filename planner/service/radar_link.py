@@ -1,0 +1,307 @@
+"""Planner side of the radar on Zenoh: validated scans, on-demand scans, radar liveliness, planner state.
+
+* Subscriber on ``radarnav/<id>/radar/scan``: every sample is decoded with ``decode_scan``; rejected
+  ones are counted per reason in ``rejected``, logged with the reason and never returned.
+* ``request_scan(step, timeout_s)`` queries ``radarnav/<id>/radar/trigger?step=k`` (no ``step``: an
+  unscheduled scan) and returns the first valid reply.
+* Liveliness subscriber on ``radarnav/<id>/alive`` (with history): ``alive`` follows the radar plugin's
+  token; ``on_alive_change(bool)`` is called on every change, ``lost`` is set on loss. A token that
+  reappears (plugin restarted, its sequence numbers start again) resets the sequence check.
+* ``publish_state(dict)`` puts JSON on ``radarnav/<id>/planner/state``.
+
+Zenoh callbacks run on Zenoh threads; they only copy the payload and hand it to the loop with
+``call_soon_threadsafe``. All state is touched on the loop thread only.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import math
+from collections import Counter, deque
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from planner.math.radar import RadarConfig
+from planner.protocol.scan import VEHICLE_ID_RE, ScanMessage, ScanRejected, decode_scan
+from planner.protocol.zenoh_config import alive_key, planner_state_key, scan_key, trigger_key
+
+log = logging.getLogger("radarnav.radar_link")
+
+REPLY_ERROR = "reply_error"  # counted in ``rejected`` when the plugin answers a trigger with an error
+
+
+class RadarUnavailable(TimeoutError):
+    """No valid scan arrived in time (the message lists what was rejected meanwhile)."""
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, set | frozenset | tuple):
+        return list(o)
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
+def _finite_or_none(o: Any) -> Any:
+    """Replace NaN/inf by None (JSON has no such numbers)."""
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: _finite_or_none(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [_finite_or_none(v) for v in o]
+    return o
+
+
+class RadarLink:
+    """Validated radar scans of one vehicle over an open Zenoh session (owned by the caller)."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        *,
+        vehicle_id: str,
+        radar: RadarConfig,
+        on_alive_change: Callable[[bool], None] | None = None,
+        keep: int = 64,
+    ) -> None:
+        if not VEHICLE_ID_RE.match(vehicle_id):
+            raise ValueError(f"vehicle_id {vehicle_id!r} is not 1-64 characters of [A-Za-z0-9_-]")
+        self.session = session
+        self.vehicle_id = vehicle_id
+        self.radar = radar
+        self.on_alive_change = on_alive_change
+        self.rejected: Counter[str] = Counter()
+        self.accepted = 0
+        self.last_seq: int | None = None
+        self.latest_scan: ScanMessage | None = None
+        self.alive = False
+        self.lost = asyncio.Event()  # set when the token disappears, cleared when it comes back
+        self._alive_event = asyncio.Event()
+        self._recent: deque[ScanMessage] = deque(maxlen=keep)
+        self._changed = asyncio.Condition()
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._subscriber: zenoh.Subscriber[None] | None = None
+        self._alive_sub: zenoh.Subscriber[None] | None = None
+        self._state_pub: zenoh.Publisher | None = None
+
+    # --- life cycle ---------------------------------------------------------------------------
+    async def start(self) -> None:
+        self._loop = loop = asyncio.get_running_loop()
+
+        def on_sample(sample: zenoh.Sample) -> None:  # zenoh thread
+            data = sample.payload.to_bytes()
+            with contextlib.suppress(RuntimeError):  # loop closed during shutdown
+                loop.call_soon_threadsafe(self._on_payload, data, "scan")
+
+        def on_alive(sample: zenoh.Sample) -> None:  # zenoh thread
+            alive = sample.kind == zenoh.SampleKind.PUT
+            with contextlib.suppress(RuntimeError):
+                loop.call_soon_threadsafe(self._set_alive, alive)
+
+        self._subscriber = self.session.declare_subscriber(scan_key(self.vehicle_id), on_sample)
+        self._alive_sub = self.session.liveliness().declare_subscriber(
+            alive_key(self.vehicle_id), on_alive, history=True
+        )
+        self._state_pub = self.session.declare_publisher(planner_state_key(self.vehicle_id))
+
+    async def close(self) -> None:
+        for ent in (self._subscriber, self._alive_sub, self._state_pub):
+            if ent is not None:
+                try:
+                    ent.undeclare()
+                except zenoh.ZError as exc:
+                    log.debug("undeclare: %s", exc)
+        self._subscriber = self._alive_sub = self._state_pub = None
+
+    async def __aenter__(self) -> RadarLink:
+        await self.start()
+        return self
+
+    async def __aexit__(self, *_exc: object) -> None:
+        await self.close()
+
+    # --- liveliness ---------------------------------------------------------------------------
+    def _set_alive(self, alive: bool) -> None:
+        if alive == self.alive:
+            return
+        self.alive = alive
+        if alive:
+            self.last_seq = None  # a (re)started plugin counts from 0 again
+            self.lost.clear()
+            self._alive_event.set()
+            log.info("radar %s: alive", self.vehicle_id)
+        else:
+            self._alive_event.clear()
+            self.lost.set()
+            log.warning("radar %s: liveliness lost", self.vehicle_id)
+        if self.on_alive_change is not None:
+            try:
+                self.on_alive_change(alive)
+            except Exception:  # a broken callback must not kill the link
+                log.exception("on_alive_change callback failed")
+
+    async def wait_alive(self, timeout_s: float) -> bool:
+        """True once the radar plugin's token is present (False after ``timeout_s``)."""
+        try:
+            await asyncio.wait_for(self._alive_event.wait(), timeout_s)
+        except TimeoutError:
+            return False
+        return True
+
+    def reset_sequence(self) -> None:
+        """Accept any sequence number next (e.g. after the operator restarted the plugin)."""
+        self.last_seq = None
+
+    # --- scans --------------------------------------------------------------------------------
+    def _accept(self, data: bytes, source: str) -> ScanMessage | None:
+        try:
+            msg = decode_scan(
+                data, expected_vehicle_id=self.vehicle_id, radar=self.radar, last_seq=self.last_seq
+            )
+        except ScanRejected as exc:
+            self.rejected[exc.reason] += 1
+            log.warning("radar %s: rejected %s (%s)", self.vehicle_id, source, exc)
+            return None
+        self.accepted += 1
+        self.last_seq = msg.seq
+        self.latest_scan = msg
+        self._recent.append(msg)
+        log.debug("radar %s: %s seq %d step %d accepted", self.vehicle_id, source, msg.seq, msg.step)
+        return msg
+
+    def _on_payload(self, data: bytes, source: str) -> None:
+        if self._accept(data, source) is not None:
+            asyncio.ensure_future(self._notify())
+
+    async def _notify(self) -> None:
+        async with self._changed:
+            self._changed.notify_all()
+
+    def _find(self, min_seq: int | None, step: int | None, on_demand: bool | None) -> ScanMessage | None:
+        for msg in self._recent:
+            if min_seq is not None and msg.seq < min_seq:
+                continue
+            if step is not None and msg.step != step:
+                continue
+            if on_demand is not None and msg.on_demand != on_demand:
+                continue
+            return msg
+        return None
+
+    async def next_scan(
+        self,
+        *,
+        min_seq: int | None = None,
+        step: int | None = None,
+        timeout_s: float,
+        on_demand: bool | None = False,
+    ) -> ScanMessage:
+        """The oldest kept valid scan with ``seq >= min_seq`` and ``step == step`` (each if given),
+        waiting up to ``timeout_s`` for it; raises ``RadarUnavailable`` on timeout.
+
+        Scans already received count (the last ``keep`` are kept), so a scan that arrived just before
+        the call is not missed. ``on_demand=False`` (default) skips unscheduled trigger replies.
+        """
+
+        async def wait() -> ScanMessage:
+            async with self._changed:
+                while True:
+                    found = self._find(min_seq, step, on_demand)
+                    if found is not None:
+                        return found
+                    await self._changed.wait()
+
+        try:
+            return await asyncio.wait_for(wait(), timeout_s)
+        except TimeoutError:
+            raise RadarUnavailable(
+                f"radar {self.vehicle_id}: no valid scan (min_seq={min_seq}, step={step}) "
+                f"within {timeout_s} s; "
+                f"rejected so far: {dict(self.rejected) or 'none'}"
+            ) from None
+
+    async def request_scan(self, step: int | None, timeout_s: float, retry_s: float = 0.2) -> ScanMessage:
+        """Ask the plugin for a scan now (``?step=k``; None: unscheduled) and return the first valid reply.
+
+        A query that ends without a valid reply (no queryable yet, error reply, rejected scan) is
+        repeated every ``retry_s`` until ``timeout_s``; then ``RadarUnavailable`` is raised.
+        """
+        if step is not None and step < -1:
+            raise ValueError(f"step must be >= -1, got {step}")
+        selector = trigger_key(self.vehicle_id) + (f"?step={step}" if step is not None else "")
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        errors: list[str] = []
+        attempts = 0
+        while True:
+            remaining = deadline - loop.time()
+            if remaining <= 0:
+                break
+            attempts += 1
+            msg = await self._query_once(selector, remaining, errors)
+            if msg is not None:
+                return msg
+            await asyncio.sleep(min(retry_s, max(0.0, deadline - loop.time())))
+        raise RadarUnavailable(
+            f"radar {self.vehicle_id}: no valid reply to {selector} within {timeout_s} s ({attempts} queries)"
+            + (f"; errors: {errors[-3:]}" if errors else "")
+            + f"; rejected so far: {dict(self.rejected) or 'none'}"
+        )
+
+    async def _query_once(self, selector: str, timeout_s: float, errors: list[str]) -> ScanMessage | None:
+        loop = asyncio.get_running_loop()
+        queue: asyncio.Queue[tuple[str, bytes] | None] = asyncio.Queue()
+
+        def put(item: tuple[str, bytes] | None) -> None:
+            with contextlib.suppress(RuntimeError):  # loop closed during shutdown
+                loop.call_soon_threadsafe(queue.put_nowait, item)
+
+        def on_reply(reply: zenoh.Reply) -> None:  # zenoh thread
+            ok = reply.ok
+            if ok is not None:
+                put(("ok", ok.payload.to_bytes()))
+            else:
+                err = reply.err
+                put(("err", err.payload.to_bytes() if err is not None else b""))
+
+        self.session.get(selector, zenoh.handlers.Callback(on_reply, lambda: put(None)), timeout=timeout_s)
+        try:
+            async with asyncio.timeout(timeout_s + 0.5):  # the drop callback normally ends it first
+                while (item := await queue.get()) is not None:
+                    kind, data = item
+                    if kind == "err":
+                        self.rejected[REPLY_ERROR] += 1
+                        text = data.decode("utf-8", "replace")[:200]
+                        errors.append(text)
+                        log.warning(
+                            "radar %s: %s answered with an error: %s", self.vehicle_id, selector, text
+                        )
+                        continue
+                    msg = self._accept(data, f"reply to {selector}")
+                    if msg is not None:
+                        asyncio.ensure_future(self._notify())
+                        return msg
+        except TimeoutError:
+            pass
+        return None
+
+    # --- planner state ------------------------------------------------------------------------
+    def publish_state(self, state: Mapping[str, Any]) -> None:
+        """Put ``state`` as JSON (NaN/inf become null) on ``radarnav/<id>/planner/state``."""
+        if self._state_pub is None:
+            raise RuntimeError("RadarLink.start() has not run")
+        body = json.dumps(
+            _finite_or_none(json.loads(json.dumps(dict(state), default=_json_default))),
+            separators=(",", ":"),
+            allow_nan=False,
+        )
+        self._state_pub.put(body.encode(), encoding=zenoh.Encoding.APPLICATION_JSON)
