@@ -1,0 +1,203 @@
+"""Helpers for the simulated-vehicle tests: free ports, a vehicle running in a background event loop,
+and small synchronous pymavlink client utilities (real UDP sockets on 127.0.0.1, no mocks)."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink
+
+from sim.vehicle import Vehicle, VehicleConfig
+from sim.vehicle.flight import BlockedFn
+
+CLIENT_SYSID = 250
+CLIENT_COMPID = 190
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_for(predicate: Callable[[], bool], timeout_s: float, what: str = "condition") -> None:
+    """Poll ``predicate`` every 10 ms; ``AssertionError`` after ``timeout_s`` wall seconds."""
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+        time.sleep(0.01)
+
+
+class VehicleRunner:
+    """Runs a :class:`Vehicle` in its own event loop on a background thread (for synchronous tests)."""
+
+    def __init__(self, config: VehicleConfig, is_blocked: BlockedFn | None = None) -> None:
+        self.config = config
+        self.is_blocked = is_blocked
+        self._started = threading.Event()
+        self._thread = threading.Thread(target=self._main, name="vehicle-loop", daemon=True)
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._stop: asyncio.Event | None = None
+        self.vehicle: Vehicle | None = None
+        self.error: BaseException | None = None
+
+    def _main(self) -> None:
+        try:
+            asyncio.run(self._amain())
+        except BaseException as exc:  # surfaced by __enter__/__exit__
+            self.error = exc
+            self._started.set()
+
+    async def _amain(self) -> None:
+        self._loop = asyncio.get_running_loop()
+        self._stop = asyncio.Event()
+        self.vehicle = Vehicle(self.config, is_blocked=self.is_blocked)
+        await self.vehicle.start()
+        self._started.set()
+        await self._stop.wait()
+        await self.vehicle.stop()
+
+    def __enter__(self) -> VehicleRunner:
+        self._thread.start()
+        if not self._started.wait(10.0) or self.error is not None or self.vehicle is None:
+            raise RuntimeError(f"vehicle did not start: {self.error!r}")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._loop is not None and self._stop is not None:
+            self._loop.call_soon_threadsafe(self._stop.set)
+        self._thread.join(10.0)
+
+    @property
+    def v(self) -> Vehicle:
+        """The running vehicle."""
+        assert self.vehicle is not None
+        return self.vehicle
+
+    def call(self, fn: Callable[[], Any]) -> Any:
+        """Run ``fn()`` on the vehicle's loop thread and return its result."""
+        assert self._loop is not None
+
+        async def run() -> Any:
+            return fn()
+
+        return asyncio.run_coroutine_threadsafe(run(), self._loop).result(10.0)
+
+
+def connect(port: int, signing_key: bytes | None = None, sysid: int = CLIENT_SYSID) -> Any:
+    """A pymavlink ``udpin`` connection on 127.0.0.1:``port`` that has heard a HEARTBEAT."""
+    conn = mavutil.mavlink_connection(
+        f"udpin:127.0.0.1:{port}", source_system=sysid, source_component=CLIENT_COMPID, dialect="common"
+    )
+    if signing_key is not None:
+        conn.setup_signing(signing_key, sign_outgoing=True)
+    if conn.wait_heartbeat(timeout=10) is None:
+        conn.close()
+        raise AssertionError(f"no HEARTBEAT on port {port}")
+    return conn
+
+
+@contextlib.contextmanager
+def client(port: int, signing_key: bytes | None = None) -> Iterator[Any]:
+    """Context-managed :func:`connect`."""
+    conn = connect(port, signing_key)
+    try:
+        yield conn
+    finally:
+        conn.close()
+
+
+def recv(conn: Any, mtype: str, timeout_s: float = 5.0, cond: Callable[[Any], bool] | None = None) -> Any:
+    """Next message of type ``mtype`` satisfying ``cond`` (or ``None`` after ``timeout_s``)."""
+    deadline = time.monotonic() + timeout_s
+    while (left := deadline - time.monotonic()) > 0:
+        msg = conn.recv_match(type=mtype, blocking=True, timeout=min(left, 0.2))
+        if msg is not None and (cond is None or cond(msg)):
+            return msg
+    return None
+
+
+def command(conn: Any, cmd: int, *params: float, target: int = 1, timeout_s: float = 5.0) -> Any:
+    """Send COMMAND_LONG ``cmd`` and return its COMMAND_ACK (``None`` on timeout)."""
+    p = list(params) + [0.0] * (7 - len(params))
+    conn.mav.command_long_send(target, 1, cmd, 0, *p)
+    return recv(conn, "COMMAND_ACK", timeout_s, lambda m: m.command == cmd)
+
+
+def heartbeat_mode(conn: Any, timeout_s: float = 5.0) -> str:
+    """The PX4 mode name of the next vehicle HEARTBEAT, decoded by pymavlink's own PX4 table."""
+    msg = recv(conn, "HEARTBEAT", timeout_s, lambda m: m.get_srcSystem() == 1)
+    assert msg is not None, "no HEARTBEAT"
+    return str(mavutil.mode_string_v10(msg))
+
+
+def wait_heartbeat_mode(conn: Any, expected: str, timeout_s: float = 10.0) -> None:
+    """Wait until a vehicle HEARTBEAT decodes (by pymavlink) to ``expected``."""
+    deadline = time.monotonic() + timeout_s
+    seen = None
+    while time.monotonic() < deadline:
+        seen = heartbeat_mode(conn, timeout_s=max(0.1, deadline - time.monotonic()))
+        if seen == expected:
+            return
+    raise AssertionError(f"HEARTBEAT mode {seen!r}, expected {expected!r}")
+
+
+def set_mode(conn: Any, main: int, sub: int = 0, armed: bool = True) -> Any:
+    """DO_SET_MODE to PX4 main/sub; returns the ACK."""
+    base = 1 | (128 if armed else 0)
+    return command(conn, mavlink.MAV_CMD_DO_SET_MODE, base, main, sub)
+
+
+class SetpointStreamer:
+    """Streams SET_POSITION_TARGET_LOCAL_NED (position + yaw, type_mask 0x9F8) from a thread."""
+
+    def __init__(self, conn: Any, rate_hz: float = 50.0, target: int = 1) -> None:
+        self.conn = conn
+        self.period = 1.0 / rate_hz
+        self.target_system = target
+        self.position = (0.0, 0.0, 0.0)
+        self.yaw = 0.0
+        self.sent = 0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def set(self, north: float, east: float, down: float, yaw: float = 0.0) -> None:
+        """Change the streamed setpoint."""
+        self.position, self.yaw = (north, east, down), yaw
+
+    def send_once(self) -> None:
+        """Send the current setpoint now."""
+        n, e, d = self.position
+        self.conn.mav.set_position_target_local_ned_send(
+            0, self.target_system, 1, mavlink.MAV_FRAME_LOCAL_NED, 0x9F8, n, e, d,
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, self.yaw, math.nan,
+        )  # fmt: skip
+        self.sent += 1
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.send_once()
+            self._stop.wait(self.period)
+
+    def start(self) -> SetpointStreamer:
+        """Start streaming."""
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="setpoints", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop streaming (returns when the thread has ended)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5.0)
