@@ -82,7 +82,9 @@ async def _fly(vehicle: Vehicle, port: int, watcher: HeartbeatWatcher) -> None:
         await _hold_and_land(vehicle, action, tel, watcher)
 
 
-async def _takeoff(vehicle: Vehicle, action: ActionAsync, tel: TelemetryAsync, watcher: HeartbeatWatcher) -> None:
+async def _takeoff(
+    vehicle: Vehicle, action: ActionAsync, tel: TelemetryAsync, watcher: HeartbeatWatcher
+) -> None:
     await action.arm()
     await _until(tel.armed, 5, "MAVSDK armed")
     assert vehicle.armed
@@ -124,7 +126,9 @@ async def _offboard_moves(
         assert await _flight_mode(tel) == "OFFBOARD" and await tel.in_air() and await tel.armed()
 
 
-async def _hold_and_land(vehicle: Vehicle, action: ActionAsync, tel: TelemetryAsync, watcher: HeartbeatWatcher) -> None:
+async def _hold_and_land(
+    vehicle: Vehicle, action: ActionAsync, tel: TelemetryAsync, watcher: HeartbeatWatcher
+) -> None:
     await action.hold()
     await _until(lambda: _is(tel, "HOLD"), 5, "MAVSDK HOLD")
     await watcher.wait_mode("LOITER")

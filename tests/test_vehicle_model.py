@@ -128,7 +128,9 @@ def test_one_metre_step_time_is_trapezoidal() -> None:
 def _flight(is_blocked=None) -> tuple[Flight, list[tuple[int, str]]]:  # type: ignore[no-untyped-def]
     texts: list[tuple[int, str]] = []
     params = params_from_config(VehicleConfig())
-    flight = Flight(params, (0.0, 0.0, 0.0), 0.0, "AUTO.LOITER", lambda s, t: texts.append((s, t)), is_blocked)
+    flight = Flight(
+        params, (0.0, 0.0, 0.0), 0.0, "AUTO.LOITER", lambda s, t: texts.append((s, t)), is_blocked
+    )
     return flight, texts
 
 
