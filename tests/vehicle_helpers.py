@@ -94,68 +94,90 @@ class VehicleRunner:
         return asyncio.run_coroutine_threadsafe(run(), self._loop).result(10.0)
 
 
-def connect(port: int, signing_key: bytes | None = None, sysid: int = CLIENT_SYSID) -> Any:
-    """A pymavlink ``udpin`` connection on 127.0.0.1:``port`` that has heard a HEARTBEAT."""
-    conn = mavutil.mavlink_connection(
-        f"udpin:127.0.0.1:{port}", source_system=sysid, source_component=CLIENT_COMPID, dialect="common"
-    )
-    if signing_key is not None:
-        conn.setup_signing(signing_key, sign_outgoing=True)
-    if conn.wait_heartbeat(timeout=10) is None:
-        conn.close()
-        raise AssertionError(f"no HEARTBEAT on port {port}")
-    return conn
+BACKLOG_TYPES = frozenset({"STATUSTEXT", "COMMAND_ACK", "PARAM_VALUE", "PING", "AUTOPILOT_VERSION"})
+
+
+class MavClient:
+    """A pymavlink ``udpin`` connection that keeps one-off replies it skipped over.
+
+    ``recv`` skips messages that do not match; the one-off kinds in ``BACKLOG_TYPES`` are kept so
+    that, e.g., a STATUSTEXT sent just before a COMMAND_ACK can still be read after the ACK.
+    Periodic telemetry is never kept (a stale HEARTBEAT must not answer a later question).
+    """
+
+    def __init__(self, port: int, signing_key: bytes | None = None, sysid: int = CLIENT_SYSID) -> None:
+        self.conn = mavutil.mavlink_connection(
+            f"udpin:127.0.0.1:{port}", source_system=sysid, source_component=CLIENT_COMPID, dialect="common"
+        )
+        self.backlog: list[Any] = []
+        if self.recv("HEARTBEAT", 10.0) is None:
+            self.close()
+            raise AssertionError(f"no HEARTBEAT on port {port}")
+        # after the first frame: mavutil has switched itself to MAVLink 2 (a new MAVLink object)
+        if signing_key is not None:
+            self.conn.setup_signing(signing_key, sign_outgoing=True)
+
+    @property
+    def mav(self) -> Any:
+        """The connection's current pymavlink MAVLink object."""
+        return self.conn.mav
+
+    def close(self) -> None:
+        """Close the socket."""
+        self.conn.close()
+
+    def recv(self, mtype: str, timeout_s: float = 5.0, cond: Callable[[Any], bool] | None = None) -> Any:
+        """Next message of type ``mtype`` satisfying ``cond`` (or ``None`` after ``timeout_s``)."""
+        for i, msg in enumerate(self.backlog):
+            if msg.get_type() == mtype and (cond is None or cond(msg)):
+                return self.backlog.pop(i)
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            msg = self.conn.recv_match(blocking=True, timeout=min(left, 0.2))
+            if msg is None:
+                continue
+            if msg.get_type() == mtype and (cond is None or cond(msg)):
+                return msg
+            if msg.get_type() in BACKLOG_TYPES:
+                self.backlog = [*self.backlog[-500:], msg]
+        return None
+
+    def command(self, cmd: int, *params: float, target: int = 1, timeout_s: float = 5.0) -> Any:
+        """Send COMMAND_LONG ``cmd`` and return its COMMAND_ACK (``None`` on timeout)."""
+        p = list(params) + [0.0] * (7 - len(params))
+        self.mav.command_long_send(target, 1, cmd, 0, *p)
+        return self.recv("COMMAND_ACK", timeout_s, lambda m: m.command == cmd)
+
+    def set_mode(self, main: int, sub: int = 0, armed: bool = True) -> Any:
+        """DO_SET_MODE to PX4 main/sub; returns the ACK."""
+        base = 1 | (128 if armed else 0)
+        return self.command(mavlink.MAV_CMD_DO_SET_MODE, base, main, sub)
+
+    def heartbeat_mode(self, timeout_s: float = 5.0) -> str:
+        """PX4 mode of the next vehicle HEARTBEAT, decoded by pymavlink's own PX4 table."""
+        msg = self.recv("HEARTBEAT", timeout_s, lambda m: m.get_srcSystem() == 1)
+        assert msg is not None, "no HEARTBEAT"
+        return str(mavutil.mode_string_v10(msg))
+
+    def wait_heartbeat_mode(self, expected: str, timeout_s: float = 10.0) -> None:
+        """Wait until a vehicle HEARTBEAT decodes (by pymavlink) to ``expected``."""
+        deadline = time.monotonic() + timeout_s
+        seen = None
+        while time.monotonic() < deadline:
+            seen = self.heartbeat_mode(timeout_s=max(0.1, deadline - time.monotonic()))
+            if seen == expected:
+                return
+        raise AssertionError(f"HEARTBEAT mode {seen!r}, expected {expected!r}")
 
 
 @contextlib.contextmanager
-def client(port: int, signing_key: bytes | None = None) -> Iterator[Any]:
-    """Context-managed :func:`connect`."""
-    conn = connect(port, signing_key)
+def client(port: int, signing_key: bytes | None = None) -> Iterator[MavClient]:
+    """A connected :class:`MavClient`, closed afterwards."""
+    c = MavClient(port, signing_key)
     try:
-        yield conn
+        yield c
     finally:
-        conn.close()
-
-
-def recv(conn: Any, mtype: str, timeout_s: float = 5.0, cond: Callable[[Any], bool] | None = None) -> Any:
-    """Next message of type ``mtype`` satisfying ``cond`` (or ``None`` after ``timeout_s``)."""
-    deadline = time.monotonic() + timeout_s
-    while (left := deadline - time.monotonic()) > 0:
-        msg = conn.recv_match(type=mtype, blocking=True, timeout=min(left, 0.2))
-        if msg is not None and (cond is None or cond(msg)):
-            return msg
-    return None
-
-
-def command(conn: Any, cmd: int, *params: float, target: int = 1, timeout_s: float = 5.0) -> Any:
-    """Send COMMAND_LONG ``cmd`` and return its COMMAND_ACK (``None`` on timeout)."""
-    p = list(params) + [0.0] * (7 - len(params))
-    conn.mav.command_long_send(target, 1, cmd, 0, *p)
-    return recv(conn, "COMMAND_ACK", timeout_s, lambda m: m.command == cmd)
-
-
-def heartbeat_mode(conn: Any, timeout_s: float = 5.0) -> str:
-    """The PX4 mode name of the next vehicle HEARTBEAT, decoded by pymavlink's own PX4 table."""
-    msg = recv(conn, "HEARTBEAT", timeout_s, lambda m: m.get_srcSystem() == 1)
-    assert msg is not None, "no HEARTBEAT"
-    return str(mavutil.mode_string_v10(msg))
-
-
-def wait_heartbeat_mode(conn: Any, expected: str, timeout_s: float = 10.0) -> None:
-    """Wait until a vehicle HEARTBEAT decodes (by pymavlink) to ``expected``."""
-    deadline = time.monotonic() + timeout_s
-    seen = None
-    while time.monotonic() < deadline:
-        seen = heartbeat_mode(conn, timeout_s=max(0.1, deadline - time.monotonic()))
-        if seen == expected:
-            return
-    raise AssertionError(f"HEARTBEAT mode {seen!r}, expected {expected!r}")
-
-
-def set_mode(conn: Any, main: int, sub: int = 0, armed: bool = True) -> Any:
-    """DO_SET_MODE to PX4 main/sub; returns the ACK."""
-    base = 1 | (128 if armed else 0)
-    return command(conn, mavlink.MAV_CMD_DO_SET_MODE, base, main, sub)
+        c.close()
 
 
 class SetpointStreamer:
@@ -190,8 +212,9 @@ class SetpointStreamer:
             self._stop.wait(self.period)
 
     def start(self) -> SetpointStreamer:
-        """Start streaming."""
+        """Start streaming (``sent`` counts from zero)."""
         self._stop.clear()
+        self.sent = 0
         self._thread = threading.Thread(target=self._run, name="setpoints", daemon=True)
         self._thread.start()
         return self

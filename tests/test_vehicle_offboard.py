@@ -1,0 +1,140 @@
+"""OFFBOARD rules over real MAVLink (pymavlink client): refused without a setpoint stream, accepted
+with one, and left after COM_OF_LOSS_T into COM_OBL_RC_ACT (Hold by default, Land when set)."""
+
+from __future__ import annotations
+
+import struct
+from typing import Any
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from sim.vehicle import VehicleConfig
+from tests.vehicle_helpers import MavClient, SetpointStreamer, VehicleRunner, client, free_udp_port, wait_for
+
+M = mavlink
+SPEEDUP = 3.0
+ALT_M = 1.5
+
+
+def _takeoff(conn: MavClient, runner: VehicleRunner) -> None:
+    assert conn.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
+    ack = conn.command(
+        M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), float("nan"), float("nan"), 488.0 + ALT_M
+    )
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    assert ack.target_system == conn.mav.srcSystem and ack.target_component == conn.mav.srcComponent
+    conn.wait_heartbeat_mode("LOITER", 15)
+    wait_for(lambda: runner.v.settled, 10, "settled after takeoff")
+    assert abs(-runner.v.position_ned[2] - ALT_M) < 1e-6
+
+
+def _enter_offboard(conn: MavClient, runner: VehicleRunner, streamer: SetpointStreamer) -> None:
+    n, e, d = runner.v.position_ned
+    streamer.set(n + 1.0, e, d)
+    streamer.start()
+    wait_for(lambda: streamer.sent >= 10, 5, "setpoint stream")
+    assert conn.set_mode(6).result == M.MAV_RESULT_ACCEPTED
+    conn.wait_heartbeat_mode("OFFBOARD")
+    seq = runner.v.settle_seq
+    wait_for(lambda: runner.v.settle_seq > seq, 10, "arrival at the offboard setpoint")
+    assert runner.v.position_ned == (n + 1.0, e, d)
+
+
+def _lose_stream(conn: MavClient, runner: VehicleRunner, streamer: SetpointStreamer, expected: str) -> float:
+    """Stop streaming; return the sim seconds from the last setpoint to leaving OFFBOARD."""
+    streamer.stop()
+    last = runner.v.flight.offboard.last_time
+    wait_for(lambda: runner.v.mode_name != "OFFBOARD", 5, "leaving OFFBOARD")
+    elapsed = runner.v.now() - last
+    assert runner.v.mode_name == expected
+    text = conn.recv("STATUSTEXT", 5, lambda m: "Failsafe" in m.text)
+    assert text is not None and m_severity_ok(text)
+    return elapsed
+
+
+def m_severity_ok(msg: Any) -> bool:
+    """Failsafe notices are CRITICAL like PX4's."""
+    return bool(msg.severity <= M.MAV_SEVERITY_CRITICAL)
+
+
+def _set_int_param(conn: MavClient, name: str, value: int) -> Any:
+    raw = struct.unpack("<f", struct.pack("<i", value))[0]  # PX4's bytewise INT32 encoding
+    conn.mav.param_set_send(1, 1, name.encode(), raw, M.MAV_PARAM_TYPE_INT32)
+    return conn.recv("PARAM_VALUE", 5, lambda m: m.param_id == name)
+
+
+@pytest.mark.timeout(90)
+def test_offboard_refused_then_accepted_then_lost_into_hold_and_land() -> None:
+    port = free_udp_port()
+    config = VehicleConfig(remote_port=port, listen_host="127.0.0.1", listen_port=0, speedup=SPEEDUP)
+    with VehicleRunner(config) as runner, client(port) as conn:
+        _takeoff(conn, runner)
+        # refused without a prior setpoint stream
+        ack = conn.set_mode(6)
+        assert ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED
+        text = conn.recv("STATUSTEXT", 5, lambda m: "Offboard" in m.text)
+        assert text is not None, "no STATUSTEXT for the refused OFFBOARD"
+        conn.wait_heartbeat_mode("LOITER")
+        # accepted with a stream; default loss action is Hold
+        streamer = SetpointStreamer(conn)
+        _enter_offboard(conn, runner, streamer)
+        elapsed = _lose_stream(conn, runner, streamer, "AUTO.LOITER")
+        assert 1.0 <= elapsed <= 1.0 + 0.5, elapsed
+        conn.wait_heartbeat_mode("LOITER")
+        # COM_OBL_RC_ACT = 4 (Land), set over the parameter protocol
+        echo = _set_int_param(conn, "COM_OBL_RC_ACT", 4)
+        assert echo is not None and echo.param_type == M.MAV_PARAM_TYPE_INT32
+        assert struct.unpack("<i", struct.pack("<f", echo.param_value))[0] == 4
+        assert runner.v.param("COM_OBL_RC_ACT") == 4
+        _enter_offboard(conn, runner, streamer)
+        _lose_stream(conn, runner, streamer, "AUTO.LAND")
+        conn.wait_heartbeat_mode("LAND")
+        wait_for(lambda: not runner.v.armed, 20, "landing and auto-disarm")
+        assert runner.v.position_ned[2] == 0.0
+
+
+@pytest.mark.timeout(60)
+def test_params_ping_request_message_and_intervals() -> None:
+    port = free_udp_port()
+    config = VehicleConfig(remote_port=port, listen_host="127.0.0.1", listen_port=0, speedup=2.0)
+    with VehicleRunner(config) as runner, client(port) as conn:
+        conn.mav.param_request_list_send(1, 1)
+        names = set()
+        for _ in range(len(runner.v.params)):
+            msg = conn.recv("PARAM_VALUE", 5)
+            assert msg is not None
+            names.add(msg.param_id)
+        for needed in ("MIS_TAKEOFF_ALT", "COM_OF_LOSS_T", "COM_OBL_RC_ACT", "NAV_ACC_RAD", "MPC_XY_VEL_MAX"):
+            assert needed in names
+        conn.mav.param_request_read_send(1, 1, b"COM_OF_LOSS_T", -1)
+        msg = conn.recv("PARAM_VALUE", 5, lambda m: m.param_id == "COM_OF_LOSS_T")
+        assert msg is not None and msg.param_value == 1.0 and msg.param_type == M.MAV_PARAM_TYPE_REAL32
+        conn.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", 1.75, M.MAV_PARAM_TYPE_REAL32)
+        msg = conn.recv("PARAM_VALUE", 5, lambda m: m.param_id == "MIS_TAKEOFF_ALT")
+        assert msg is not None and msg.param_value == 1.75 and runner.v.param("MIS_TAKEOFF_ALT") == 1.75
+
+        conn.mav.ping_send(123456, 7, 0, 0)
+        pong = conn.recv("PING", 5, lambda m: m.seq == 7)
+        assert pong is not None and pong.time_usec == 123456 and pong.target_system == conn.mav.srcSystem
+
+        ack = conn.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+        assert ack.result == M.MAV_RESULT_ACCEPTED
+        version = conn.recv("AUTOPILOT_VERSION", 5)
+        assert version is not None and version.capabilities & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        assert conn.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION).result == 0
+        assert conn.recv("HOME_POSITION", 5) is not None
+        assert conn.command(M.MAV_CMD_REQUEST_MESSAGE, 9999).result == M.MAV_RESULT_DENIED
+        assert conn.command(M.MAV_CMD_DO_FENCE_ENABLE, 1).result == M.MAV_RESULT_UNSUPPORTED
+        assert conn.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=42, timeout_s=1.0) is None
+
+        # SET_MESSAGE_INTERVAL in sim time: 10 Hz sim = 20 Hz wall at speedup 2
+        ack = conn.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_BATTERY_STATUS, 100_000)
+        assert ack.result == M.MAV_RESULT_ACCEPTED
+        assert runner.v.streams.interval_us(M.MAVLINK_MSG_ID_BATTERY_STATUS) == 100_000
+        conn.recv("BATTERY_STATUS", 2)
+        count = sum(conn.recv("BATTERY_STATUS", 1.0) is not None for _ in range(10))
+        assert count == 10
+        ack = conn.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_BATTERY_STATUS, -1)
+        assert ack.result == M.MAV_RESULT_ACCEPTED
+        assert runner.v.streams.interval_us(M.MAVLINK_MSG_ID_BATTERY_STATUS) == -1
