@@ -439,8 +439,8 @@ def _check_energy_values(e: np.ndarray) -> None:
     bad = ~np.isfinite(e)
     if bad.any():
         b, s = np.argwhere(bad)[0]
-        raise ScanRejected(NON_FINITE, f"energy e[{b}, {s}] = {e[b, s]!r} is not finite")
+        raise ScanRejected(NON_FINITE, f"energy e[{b}, {s}] = {float(e[b, s])!r} is not finite")
     neg = e < 0
     if neg.any():
         b, s = np.argwhere(neg)[0]
-        raise ScanRejected(NEGATIVE_ENERGY, f"energy e[{b}, {s}] = {e[b, s]!r} J is negative")
+        raise ScanRejected(NEGATIVE_ENERGY, f"energy e[{b}, {s}] = {float(e[b, s])!r} J is negative")
