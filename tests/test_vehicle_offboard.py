@@ -10,33 +10,27 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from sim.vehicle import VehicleConfig
-from tests.vehicle_helpers import MavClient, SetpointStreamer, VehicleRunner, client, free_udp_port, wait_for
+from tests.vehicle_helpers import (
+    MavClient,
+    SetpointStreamer,
+    VehicleRunner,
+    client,
+    enter_offboard,
+    free_udp_port,
+    takeoff,
+    wait_for,
+)
 
 M = mavlink
 SPEEDUP = 3.0
 ALT_M = 1.5
 
 
-def _takeoff(conn: MavClient, runner: VehicleRunner) -> None:
-    assert conn.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
-    ack = conn.command(
-        M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), float("nan"), float("nan"), 488.0 + ALT_M
-    )
-    assert ack.result == M.MAV_RESULT_ACCEPTED
-    assert ack.target_system == conn.mav.srcSystem and ack.target_component == conn.mav.srcComponent
-    conn.wait_heartbeat_mode("LOITER", 15)
-    wait_for(lambda: runner.v.settled, 10, "settled after takeoff")
-    assert abs(-runner.v.position_ned[2] - ALT_M) < 1e-6
-
-
 def _enter_offboard(conn: MavClient, runner: VehicleRunner, streamer: SetpointStreamer) -> None:
     n, e, d = runner.v.position_ned
     streamer.set(n + 1.0, e, d)
-    streamer.start()
-    wait_for(lambda: streamer.sent >= 10, 5, "setpoint stream")
-    assert conn.set_mode(6).result == M.MAV_RESULT_ACCEPTED
-    conn.wait_heartbeat_mode("OFFBOARD")
     seq = runner.v.settle_seq
+    enter_offboard(conn, runner, streamer)
     wait_for(lambda: runner.v.settle_seq > seq, 10, "arrival at the offboard setpoint")
     assert runner.v.position_ned == (n + 1.0, e, d)
 
@@ -69,7 +63,7 @@ def test_offboard_refused_then_accepted_then_lost_into_hold_and_land() -> None:
     port = free_udp_port()
     config = VehicleConfig(remote_port=port, listen_host="127.0.0.1", listen_port=0, speedup=SPEEDUP)
     with VehicleRunner(config) as runner, client(port) as conn:
-        _takeoff(conn, runner)
+        takeoff(conn, runner, ALT_M)
         # refused without a prior setpoint stream
         ack = conn.set_mode(6)
         assert ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED

@@ -224,3 +224,26 @@ class SetpointStreamer:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(5.0)
+
+
+def takeoff(conn: MavClient, runner: VehicleRunner, altitude_m: float) -> None:
+    """Arm and take off to ``altitude_m`` over MAVLink; return when hovering settled in AUTO.LOITER."""
+    ack = conn.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
+    amsl = runner.v.ground_amsl_m + altitude_m
+    nan = math.nan
+    ack = conn.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, nan, nan, nan, amsl)
+    assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
+    assert ack.target_system == conn.mav.srcSystem and ack.target_component == conn.mav.srcComponent
+    conn.wait_heartbeat_mode("LOITER", 20)
+    wait_for(lambda: runner.v.settled, 10, "settled after takeoff")
+    assert abs(-runner.v.position_ned[2] - altitude_m) < 1e-6
+
+
+def enter_offboard(conn: MavClient, runner: VehicleRunner, streamer: SetpointStreamer) -> None:
+    """Start ``streamer`` (already ``set``), switch to OFFBOARD and check the ACK and HEARTBEAT."""
+    streamer.start()
+    wait_for(lambda: streamer.sent >= 10, 5, "setpoint stream")
+    ack = conn.set_mode(6)
+    assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
+    conn.wait_heartbeat_mode("OFFBOARD")

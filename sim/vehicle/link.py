@@ -9,6 +9,8 @@ valid signature are rejected, except the message types PX4 also lets through uns
 from __future__ import annotations
 
 import asyncio
+import hashlib
+import hmac
 import logging
 import time
 from collections.abc import Callable
@@ -85,6 +87,26 @@ class MavlinkUdpLink(asyncio.DatagramProtocol):
         signing.link_id = link_id
         signing.timestamp = signing_timestamp_now()
         signing.allow_unsigned_callback = lambda _mav, msg_id: msg_id in UNSIGNED_ALLOWED
+        self.mav.check_signature = self._check_signature  # type: ignore[method-assign]
+
+    def _check_signature(self, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        """Signature first, then the replay check (pymavlink's order would let a forged frame
+        advance a stream's timestamp and lock its real sender out)."""
+        signing = self.mav.signing
+        assert signing.secret_key is not None
+        digest = hashlib.sha256(signing.secret_key + bytes(msgbuf[:-6])).digest()[:6]
+        if not hmac.compare_digest(digest, bytes(msgbuf[-6:])):
+            return False
+        timestamp = int.from_bytes(bytes(msgbuf[-12:-6]), "little")
+        stream = (msgbuf[-13], src_system, src_component)
+        last = signing.stream_timestamps.get(stream)
+        if last is not None and timestamp <= last:
+            return False  # replayed or reordered
+        if last is None and timestamp + 60 * 100_000 < signing.timestamp:
+            return False  # new stream more than a minute in the past
+        signing.stream_timestamps[stream] = timestamp
+        signing.timestamp = max(signing.timestamp, timestamp)
+        return True
 
     @property
     def signing_enabled(self) -> bool:
