@@ -28,10 +28,12 @@ Zenoh callbacks run on Zenoh's threads; they only copy the data and hand it to t
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import zenoh
@@ -431,3 +433,38 @@ class RadarPlugin:
             log.warning("radar plugin %s: trigger reply failed: %s", self.vehicle_id, exc)
         finally:
             query.drop()
+
+
+def attach_to_vehicle(plugin: RadarPlugin, vehicle: Any) -> None:
+    """Wire a ``sim.vehicle.Vehicle`` to ``plugin`` (after ``plugin.start()``; any thread/loop).
+
+    The pose source becomes the vehicle's true state (``position_ned``, ``velocity_ned``, ``yaw_rad``,
+    ``time_boot_ms()``) and each settle event of the vehicle (``add_settled_listener``) becomes
+    ``plugin.on_settled`` at the settled pose, on the plugin's loop. Settle events away from the
+    mission altitude (beyond ``SettleConfig.alt_tol_m``) are ignored, like the built-in detector does.
+    """
+    loop = plugin._loop
+    if loop is None:
+        raise RuntimeError("RadarPlugin.start() has not run")
+
+    def pose() -> VehiclePose:
+        n, e, d = vehicle.position_ned
+        return VehiclePose(
+            vehicle.time_boot_ms() / 1000.0, NedPose(n, e, d, vehicle.yaw_rad), tuple(vehicle.velocity_ned)
+        )
+
+    def on_settled(sp: Any) -> None:  # the vehicle's thread: hand off
+        vp = VehiclePose(
+            vehicle.time_boot_ms() / 1000.0,
+            NedPose(sp.north_m, sp.east_m, sp.down_m, sp.yaw_rad),
+            (0.0, 0.0, 0.0),
+        )
+        tol = plugin.detector.config.alt_tol_m
+        if tol is not None and abs(plugin.frame.altitude_error_m(vp.pose)) > tol:
+            log.debug("radar plugin %s: vehicle settled off the mission altitude: %s", plugin.vehicle_id, vp)
+            return
+        with contextlib.suppress(RuntimeError):  # loop closed during shutdown
+            loop.call_soon_threadsafe(lambda: asyncio.ensure_future(plugin.on_settled(vp)))
+
+    plugin.pose_source = pose
+    vehicle.add_settled_listener(on_settled)

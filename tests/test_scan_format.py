@@ -58,7 +58,9 @@ def pack(header: Any, payload: bytes, magic: bytes = sf.MAGIC) -> bytes:
     return struct.pack("<4sI", magic, len(hb)) + hb + payload
 
 
-def decode(data: bytes, last_seq: int | None = None, radar: RadarConfig = RADAR) -> ScanMessage:
+def decode(
+    data: bytes | bytearray | memoryview, last_seq: int | None = None, radar: RadarConfig = RADAR
+) -> ScanMessage:
     return decode_scan(data, expected_vehicle_id=VID, radar=radar, last_seq=last_seq)
 
 

@@ -273,7 +273,12 @@ class RadarLink:
                 err = reply.err
                 put(("err", err.payload.to_bytes() if err is not None else b""))
 
-        self.session.get(selector, zenoh.handlers.Callback(on_reply, lambda: put(None)), timeout=timeout_s)
+        self.session.get(
+            selector,
+            zenoh.handlers.Callback(on_reply, lambda: put(None)),
+            timeout=timeout_s,
+            consolidation=zenoh.ConsolidationMode.NONE,  # every reply, not only the latest per key
+        )
         try:
             async with asyncio.timeout(timeout_s + 0.5):  # the drop callback normally ends it first
                 while (item := await queue.get()) is not None:
