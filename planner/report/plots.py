@@ -78,3 +78,41 @@ def plot_roc(path: Path, curves: Sequence[RocCurve], n_samples: int) -> None:
     ax.legend(title="distance", fontsize=8)
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_trajectory(
+    path: Path,
+    grid: Grid,
+    belief: np.ndarray,
+    start_m: tuple[float, float],
+    positions_m: Sequence[tuple[float, float]],
+    target_m: tuple[float, float] | None,
+    title: str,
+) -> None:
+    """The paper's Figs. 5-6: trajectory over the final belief map, target, start and end marked."""
+    fig, ax = plt.subplots(figsize=(5.5, 5.2), constrained_layout=True)
+    draw_belief(ax, grid, belief, title)
+    draw_path(ax, start_m, positions_m, target_m)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_curves(
+    path: Path,
+    steps: Sequence[int],
+    entropy_nats: Sequence[float],
+    pd: Sequence[float],
+    pd_label: str = "P_D (planned, MAP-map LOS)",
+) -> None:
+    """Map entropy and detection probability vs mission step."""
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 5.5), sharex=True, constrained_layout=True)
+    a1.plot(steps, entropy_nats, "o-", color="tab:blue")
+    a1.set_ylabel("map entropy H [nats]")
+    a1.grid(True, alpha=0.3)
+    a2.plot(steps, pd, "s-", color="tab:red")
+    a2.set_ylabel(pd_label)
+    a2.set_xlabel("step k")
+    a2.set_ylim(-0.02, 1.02)
+    a2.grid(True, alpha=0.3)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
