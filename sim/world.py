@@ -96,9 +96,15 @@ class World(BaseModel):
         return occ
 
     def is_blocked(self, x_m: float, y_m: float) -> bool:
-        """Physics hook: outside the area or inside an occupied cell."""
+        """Physics hook: inside an occupied cell (outside the mapped area is open space)."""
         g = self.grid
-        return (not g.contains(x_m, y_m)) or bool(self._occupancy[g.index(x_m, y_m)])
+        return g.contains(x_m, y_m, tol_m=g.cell_m / 2) and bool(self._occupancy[self._cell(x_m, y_m)])
+
+    def _cell(self, x_m: float, y_m: float) -> tuple[int, int]:
+        g = self.grid
+        ix = min(max(int(round((x_m - g.x_min_m) / g.cell_m)), 0), g.nx - 1)
+        iy = min(max(int(round((y_m - g.y_min_m) / g.cell_m)), 0), g.ny - 1)
+        return ix, iy
 
 
 def load_world(path: Path | str) -> World:

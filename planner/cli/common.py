@@ -29,3 +29,36 @@ def positive_int(text: str) -> int:
 
 def write_json(path: Path, data: object) -> None:
     path.write_text(json.dumps(data, indent=2) + "\n")
+
+
+def add_zenoh_args(p: argparse.ArgumentParser) -> None:
+    """The Zenoh session options shared by ``run``, ``sim`` and ``radar``."""
+    p.add_argument(
+        "--zenoh-connect", action="append", default=[], metavar="ENDPOINT", help="e.g. tcp/127.0.0.1:7447"
+    )
+    p.add_argument(
+        "--zenoh-listen", action="append", default=[], metavar="ENDPOINT", help="e.g. tcp/127.0.0.1:7447"
+    )
+    p.add_argument(
+        "--zenoh-mode",
+        choices=["peer", "client", "router"],
+        default=None,
+        help="default: router with --zenoh-listen, else client",
+    )
+    p.add_argument("--zenoh-config", type=Path, default=None, help="zenoh JSON5 config file (TLS, ACL, ...)")
+
+
+def zenoh_config_from_args(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    """A ``zenoh.Config`` from the ``add_zenoh_args`` options (no discovery: an endpoint is required)."""
+    from planner.protocol.zenoh_config import zenoh_config
+    from planner.validation import ConfigError
+
+    if not (args.zenoh_connect or args.zenoh_listen or args.zenoh_config):
+        raise ConfigError("give --zenoh-connect, --zenoh-listen or --zenoh-config (no discovery is used)")
+    mode = args.zenoh_mode or ("router" if args.zenoh_listen else "client" if args.zenoh_connect else None)
+    return zenoh_config(
+        mode,
+        listen=args.zenoh_listen or None,
+        connect=args.zenoh_connect or None,
+        config_file=args.zenoh_config,
+    )

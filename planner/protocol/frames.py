@@ -55,6 +55,9 @@ class MissionFrame:
         """Grid pose of a NED pose (the altitude is dropped: the model is planar)."""
         return Pose(pose.north_m - self.origin_n_m, pose.east_m - self.origin_e_m, pose.yaw_rad)
 
+    def ned_to_grid_xy(self, north_m: float, east_m: float) -> tuple[float, float]:
+        return (north_m - self.origin_n_m, east_m - self.origin_e_m)
+
     def altitude_error_m(self, pose: NedPose) -> float:
         """Signed height error: positive when the vehicle is above the mission altitude."""
         return -pose.down_m - self.altitude_m

@@ -28,4 +28,6 @@ def load_signing_key(path: Path) -> bytes:
             return bytes.fromhex(text.decode("ascii"))
         except (UnicodeDecodeError, ValueError):
             pass
-    raise KeyFileError(f"--signing-key {path}: expected 32 raw bytes or 64 hex characters, got {len(raw)} bytes")
+    raise KeyFileError(
+        f"--signing-key {path}: expected 32 raw bytes or 64 hex characters, got {len(raw)} bytes"
+    )

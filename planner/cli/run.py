@@ -1,0 +1,91 @@
+"""``radarnav run``: the companion-computer daemon against PX4 or the bundled simulated vehicle."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import logging
+import signal
+from pathlib import Path
+
+from planner.cli.common import add_zenoh_args, zenoh_config_from_args
+from planner.validation import ConfigError
+
+log = logging.getLogger("radarnav.run")
+
+
+async def run_daemon(args: argparse.Namespace) -> int:
+    from planner.mission import load_mission
+    from planner.protocol.zenoh_config import open_session
+    from planner.report.run_report import write_report
+    from planner.service.checkpoint import CheckpointError
+    from planner.service.daemon import MissionDaemon
+    from planner.service.mavlink_link import Endpoint, LinkError, MavlinkLink
+    from planner.service.radar_link import RadarLink
+    from planner.service.signing import KeyFileError, load_signing_key
+
+    mission = load_mission(args.mission)
+    try:
+        endpoint = Endpoint.parse(args.mavlink)
+        key = load_signing_key(args.signing_key) if args.signing_key else None
+    except (LinkError, KeyFileError) as exc:
+        raise ConfigError(str(exc)) from None
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "mission.yaml").write_text(mission_yaml(mission))
+    conf = zenoh_config_from_args(args)
+    link = MavlinkLink(
+        endpoint, target_system=args.target_system, signing_key=key, tlog_path=out / "mission.tlog"
+    )
+    session = open_session(conf)
+    radar = RadarLink(session, vehicle_id=mission.flight.vehicle_id, radar=mission.radar)
+    try:
+        await link.open()
+        await radar.start()
+        try:
+            daemon = MissionDaemon(mission, args.seed, out, link, radar)
+        except CheckpointError as exc:
+            raise ConfigError(str(exc)) from None
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, daemon.request_stop)
+        result = await daemon.run()
+        summary = write_report(out, mission, args.seed, daemon.agent, result)
+    finally:
+        await radar.close()
+        await link.close()
+        session.close()
+    print(
+        f"run: {mission.name} seed {args.seed}: {result.status}"
+        + (f" ({result.reason})" if result.reason else "")
+        + f", {result.steps_done}/{mission.steps} steps"
+        + f", H = {summary['final_entropy_nats']:.1f} nats -> {out}",
+        flush=True,
+    )
+    return 0 if result.status in ("completed", "interrupted") else 3
+
+
+def mission_yaml(mission: object) -> str:
+    import yaml
+
+    data = json.loads(mission.model_dump_json())  # type: ignore[attr-defined]
+    return yaml.safe_dump(data, sort_keys=False)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    return asyncio.run(run_daemon(args))
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="fly a mission: the companion-computer daemon (MAVLink + Zenoh)")
+    p.add_argument("mission", type=Path, help="mission YAML")
+    p.add_argument("--mavlink", default="udpin:0.0.0.0:14540", help="udpin:HOST:PORT or udpout:HOST:PORT")
+    p.add_argument("--target-system", type=int, default=1, help="MAVLink system id of the vehicle")
+    p.add_argument(
+        "--signing-key", type=Path, default=None, help="MAVLink 2 signing key file (32 bytes, mode 600)"
+    )
+    add_zenoh_args(p)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, required=True, help="run directory (resumes from its checkpoint)")
+    p.set_defaults(func=cmd_run)

@@ -1,0 +1,117 @@
+"""``radarnav sim``: the bundled simulated vehicle (PX4-like MAVLink) with its radar plugin on Zenoh.
+
+With ``--mission`` the vehicle starts on the ground at the mission's start point (NED = origin +
+start) and the radar uses the mission's array, frame, lattice and vehicle id. The radar's seed is
+the mission seed: the scan of step k is drawn from the same stream as in ``radarnav simulate``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import signal
+from pathlib import Path
+
+from planner.cli.common import add_zenoh_args, zenoh_config_from_args
+from planner.validation import ConfigError
+
+log = logging.getLogger("radarnav.sim")
+
+
+async def run_sim(args: argparse.Namespace) -> int:
+    from planner.math.radar import RadarConfig
+    from planner.mission import load_mission
+    from planner.protocol.frames import MissionFrame
+    from planner.protocol.zenoh_config import open_session
+    from planner.service.signing import KeyFileError, load_signing_key
+    from sim.radar_plugin import RadarPlugin, attach_to_vehicle
+    from sim.vehicle.config import VehicleConfig, parse_udp_address
+    from sim.vehicle.vehicle import Vehicle
+    from sim.world import load_world
+
+    world = load_world(args.world)
+    if args.mission is not None:
+        mission = load_mission(args.mission)
+        radar, vehicle_id = mission.radar, mission.flight.vehicle_id
+        frame = MissionFrame(*mission.flight.origin_ned_m, mission.altitude_m)
+        start: tuple[float, float] | None = mission.start_m
+    else:
+        radar, vehicle_id = RadarConfig(array=args.array), "uav1"
+        frame, start = MissionFrame(), None
+    vehicle_id = args.vehicle_id or vehicle_id
+    home = (0.0, 0.0) if start is None else (frame.origin_n_m + start[0], frame.origin_e_m + start[1])
+    try:
+        key = load_signing_key(args.signing_key) if args.signing_key else None
+        out_host, out_port = parse_udp_address(args.mavlink_out.removeprefix("udp:").removeprefix("udpout:"))
+        in_host, in_port = parse_udp_address(args.mavlink_in, default_host="0.0.0.0")
+        gcs = parse_udp_address(args.gcs_out.removeprefix("udp:")) if args.gcs_out else None
+        config = VehicleConfig(
+            remote_host=out_host,
+            remote_port=out_port,
+            listen_host=in_host,
+            listen_port=in_port,
+            gcs_host=gcs[0] if gcs else None,
+            gcs_port=gcs[1] if gcs else None,
+            speedup=args.speedup,
+            home_ned_m=(home[0], home[1], 0.0),
+            signing_key=key,
+            sysid=args.sysid,
+        )
+    except (ValueError, KeyFileError) as exc:
+        raise ConfigError(str(exc)) from None
+
+    def is_blocked(north_m: float, east_m: float) -> bool:
+        p = frame.ned_to_grid_xy(north_m, east_m)
+        return world.is_blocked(*p)
+
+    session = open_session(zenoh_config_from_args(args))
+    vehicle = Vehicle(config, is_blocked=is_blocked)
+    plugin = RadarPlugin(
+        session, vehicle_id=vehicle_id, world=world, radar=radar, seed=args.seed, frame=frame, start_xy=start
+    )
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    try:
+        await vehicle.start()
+        await plugin.start()
+        attach_to_vehicle(plugin, vehicle)
+        print(
+            f"sim: vehicle {vehicle_id} (sysid {args.sysid}) ready: world {world.name}, array {radar.array}, "
+            f"seed {args.seed}, speedup {args.speedup}, mavlink out {out_host}:{out_port} in {in_port}",
+            flush=True,
+        )
+        await stop.wait()
+    finally:
+        await plugin.close()
+        await vehicle.stop()
+        session.close()
+    log.info("sim: stopped (%d scans published, %d collisions)", plugin.n_published, vehicle.collisions)
+    return 0
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    return asyncio.run(run_sim(args))
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("sim", help="simulated PX4-like vehicle with a radar plugin on Zenoh")
+    p.add_argument("--world", type=Path, default=Path("missions/worlds/paper-room.yaml"))
+    p.add_argument(
+        "--mission", type=Path, default=None, help="mission YAML (start, frame, array, vehicle id)"
+    )
+    p.add_argument("--mavlink-out", default="udp:127.0.0.1:14540", help="where telemetry goes, udp:HOST:PORT")
+    p.add_argument("--mavlink-in", default="14580", help="UDP port (or HOST:PORT) to listen on")
+    p.add_argument(
+        "--gcs-out", default=None, help="second telemetry output (like PX4's GCS link), udp:HOST:PORT"
+    )
+    p.add_argument("--sysid", type=int, default=1)
+    p.add_argument("--array", choices=["4x4", "10x10"], default="10x10", help="without --mission")
+    p.add_argument("--vehicle-id", default=None, help="default: the mission's, else uav1")
+    p.add_argument("--seed", type=int, default=0, help="measurement streams (same as the mission seed)")
+    p.add_argument("--speedup", type=float, default=1.0, help="sim clock / wall clock")
+    p.add_argument("--signing-key", type=Path, default=None, help="MAVLink 2 signing key file")
+    add_zenoh_args(p)
+    p.set_defaults(func=cmd_sim)

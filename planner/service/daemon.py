@@ -1,0 +1,332 @@
+"""The companion-computer mission daemon: flies a mission over MAVLink, maps from Zenoh radar scans.
+
+Per step k (MODEL.md E.4, live): wait until the vehicle has settled on its lattice point, decide the
+next move off the event loop, pass it through the setpoint guard, stream it, wait until settled,
+take the scan of step k (trigger query with the step number, so a restart re-reads the same scan),
+update the estimator, append the step log and write an atomic checkpoint.
+
+Faults: heartbeat lost > 3 s -> keep streaming the last safe setpoint and do not advance; vehicle
+leaves OFFBOARD while the link is healthy -> pilot takeover: stop commanding, checkpoint, exit;
+after a link loss that made the vehicle fall back to Hold -> re-engage OFFBOARD; scan timeout ->
+retry, then Hold and checkpoint (resumable).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planner.agent import Agent
+from planner.math.occupancy import Scan, ScanError
+from planner.mission import Mission
+from planner.protocol.frames import Lattice, MissionFrame, NedPose
+from planner.protocol.scan import ScanMessage
+from planner.safety import SafeSetpoint, UnsafeSetpoint, guard_setpoint
+from planner.service.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from planner.service.mavlink_link import MavlinkLink, VehicleState
+from planner.service.radar_link import RadarLink, RadarUnavailable
+from planner.service.setpoints import SetpointStreamer
+
+log = logging.getLogger("radarnav.daemon")
+
+HEARTBEAT_LOST_S = 3.0
+START_DISTANCE_MAX_M = 1.5
+
+
+class MissionAborted(RuntimeError):
+    """The mission stopped in a safe state before its end (reason in the message); resumable."""
+
+
+@dataclass
+class DaemonResult:
+    status: str  # "completed" | "aborted" | "interrupted"
+    reason: str = ""
+    steps_done: int = 0
+    counters: dict[str, Any] = field(default_factory=dict)
+
+
+class MissionDaemon:
+    """One mission, one vehicle link, one radar link, one run directory."""
+
+    def __init__(
+        self, mission: Mission, seed: int, run_dir: Path, link: MavlinkLink, radar: RadarLink
+    ) -> None:
+        self.mission = mission
+        self.seed = seed
+        self.run_dir = run_dir
+        self.link = link
+        self.radar = radar
+        self.grid = mission.grid
+        self.flight = mission.flight
+        self.streamer = SetpointStreamer(link, self.flight.origin_ned_m, self.flight.setpoint_rate_hz)
+        self.agent = Agent(mission, seed)
+        self.frame = MissionFrame(*self.flight.origin_ned_m, mission.altitude_m)
+        self.lattice = Lattice(*mission.start_m)
+        self.proximity: np.ndarray | None = None
+        self._stop = asyncio.Event()
+        self._offboard_wanted = False
+
+    # --- public ----------------------------------------------------------------------------
+    def request_stop(self) -> None:
+        """SIGINT/SIGTERM: finish the current wait, hold, checkpoint, exit 0."""
+        self._stop.set()
+
+    async def run(self) -> DaemonResult:
+        self._resume()
+        try:
+            await self._connect()
+            if not self.agent.done:
+                await self._engage()
+                await self._fly()
+            await self._end_action()
+            return DaemonResult("completed", steps_done=self.agent.step, counters=self._counters())
+        except MissionAborted as exc:
+            log.error("mission aborted: %s", exc)
+            await self._hold_safely()
+            return DaemonResult("aborted", str(exc), self.agent.step, self._counters())
+        except _Interrupted:
+            log.info("stop requested: holding at step %d", self.agent.step)
+            await self._hold_safely()
+            return DaemonResult("interrupted", "signal", self.agent.step, self._counters())
+        finally:
+            await self.streamer.stop()
+
+    # --- state and persistence ---------------------------------------------------------------
+    def _resume(self) -> None:
+        data = load_checkpoint(self.run_dir)
+        steps_path = self.run_dir / "steps.jsonl"
+        if data is None:
+            steps_path.write_text("")
+            return
+        if data.get("seed") != self.seed or data.get("mission") != self.mission.name:
+            raise CheckpointError(
+                f"checkpoint in {self.run_dir} is for mission {data.get('mission')!r} seed "
+                f"{data.get('seed')}, not {self.mission.name!r} seed {self.seed}; use another --out"
+            )
+        self.agent = Agent.restore(self.mission, self.seed, data["agent"])
+        self.proximity = None if data["proximity"] is None else np.asarray(data["proximity"], dtype=bool)
+        offset = int(data["steps_offset"])
+        with steps_path.open("r+b") as f:  # drop a line written after the last checkpoint
+            f.truncate(offset)
+        log.info("resumed from checkpoint: step %d at %s", self.agent.step, self.agent.position_m)
+
+    def _checkpoint(self) -> None:
+        steps_path = self.run_dir / "steps.jsonl"
+        save_checkpoint(
+            self.run_dir,
+            {
+                "mission": self.mission.name,
+                "seed": self.seed,
+                "agent": self.agent.checkpoint(),
+                "proximity": None if self.proximity is None else self.proximity.tolist(),
+                "steps_offset": steps_path.stat().st_size,
+            },
+        )
+
+    def _append_step(self, record: dict[str, Any]) -> None:
+        with (self.run_dir / "steps.jsonl").open("a") as f:
+            f.write(json.dumps(record) + "\n")
+
+    def _counters(self) -> dict[str, Any]:
+        c = self.link.counters
+        return {
+            "mavlink_frames_in": c.frames_in,
+            "mavlink_frames_out": c.frames_out,
+            "mavlink_bad_frames": c.bad_frames,
+            "mavlink_other_system": c.other_system,
+            "mavlink_unsigned_rejected": c.unsigned_rejected,
+            "scans_rejected": dict(self.radar.rejected),
+            "setpoints_sent": self.streamer.sent,
+        }
+
+    # --- vehicle ----------------------------------------------------------------------------
+    def _guard(self, to_m: tuple[float, float], proximity: np.ndarray | None = None) -> SafeSetpoint:
+        return guard_setpoint(
+            self.grid,
+            self.agent.belief.map_hat(),
+            self.agent.position_m,
+            to_m,
+            self.mission.altitude_m,
+            proximity,
+        )
+
+    async def _connect(self) -> None:
+        log.info("waiting for the vehicle's heartbeat and position")
+        ok = await self.link.wait_for(
+            lambda s: s.heartbeat_age_s() < 2.0 and s.position_ned_m is not None, self.flight.step_timeout_s
+        )
+        if not ok:
+            raise MissionAborted("no HEARTBEAT and LOCAL_POSITION_NED from the vehicle")
+        n, e, d = self.link.state.position_ned_m or (0.0, 0.0, 0.0)
+        p = self.frame.ned_to_grid(NedPose(n, e, d))
+        pos = (p.x_m, p.y_m)
+        want = self.agent.position_m
+        dist = math.hypot(pos[0] - want[0], pos[1] - want[1])
+        if dist > START_DISTANCE_MAX_M:
+            raise MissionAborted(
+                f"vehicle at grid ({pos[0]:.2f}, {pos[1]:.2f}) m is {dist:.2f} m from the mission point "
+                f"{want} m (max {START_DISTANCE_MAX_M} m): place it there or fix flight.origin_ned_m"
+            )
+        log.info(
+            "vehicle found: mode %s, armed %s, at grid (%.2f, %.2f) m",
+            self.link.state.mode_name,
+            self.link.state.armed,
+            *pos,
+        )
+
+    async def _engage(self) -> None:
+        """Arm, take off, start the setpoint stream at the current mission point, switch to OFFBOARD."""
+        st = self.link.state
+        if not st.in_air:
+            if not st.armed and not await self.link.arm():
+                raise MissionAborted("vehicle refused to arm")
+            if not await self.link.takeoff(self.mission.altitude_m, timeout_s=self.flight.step_timeout_s):
+                raise MissionAborted("takeoff did not reach the mission altitude")
+        self.streamer.set(self._guard(self.agent.position_m))
+        self.streamer.start()
+        await asyncio.sleep(1.0)  # PX4 needs the stream before it accepts OFFBOARD
+        self._offboard_wanted = True
+        await self._enter_offboard()
+
+    async def _enter_offboard(self) -> None:
+        for attempt in range(3):
+            if await self.link.set_mode("OFFBOARD"):
+                log.info("mode OFFBOARD confirmed by HEARTBEAT")
+                return
+            log.warning("OFFBOARD not confirmed (attempt %d)", attempt + 1)
+            await asyncio.sleep(0.5)
+        raise MissionAborted("vehicle refused OFFBOARD")
+
+    async def _ensure_link_and_mode(self) -> None:
+        """Block while the heartbeat is lost; detect pilot takeover; re-engage after a link-loss fallback."""
+        st = self.link.state
+        if st.heartbeat_age_s() > HEARTBEAT_LOST_S:
+            log.warning(
+                "heartbeat lost for %.1f s: holding the mission, streaming the last safe setpoint",
+                st.heartbeat_age_s(),
+            )
+            while st.heartbeat_age_s() > 1.0:
+                self._check_stop()
+                await asyncio.sleep(0.1)
+            await asyncio.sleep(0.2)
+            log.info("heartbeat back: mode %s", st.mode_name)
+            if st.mode_name != "OFFBOARD" and st.mode_name in ("AUTO.LOITER", "AUTO.LAND", "AUTO.RTL"):
+                log.info("vehicle fell back to %s during the link loss: re-engaging OFFBOARD", st.mode_name)
+                await self._enter_offboard()
+        if self._offboard_wanted and st.mode_name != "OFFBOARD":
+            self._offboard_wanted = False
+            await self.streamer.stop()
+            raise MissionAborted(
+                f"pilot takeover: vehicle switched to {st.mode_name}; not commanding any more"
+            )
+
+    def _check_stop(self) -> None:
+        if self._stop.is_set():
+            raise _Interrupted
+
+    async def _wait_settled(self, target: SafeSetpoint) -> VehicleState:
+        ned = target.ned(self.flight.origin_ned_m)
+        deadline = time.monotonic() + self.flight.step_timeout_s
+        while True:
+            self._check_stop()
+            await self._ensure_link_and_mode()
+            st = self.link.state
+            if st.position_ned_m is not None:
+                err = math.dist(st.position_ned_m, ned)
+                speed = math.hypot(*st.velocity_ned_m_s)
+                if err <= self.flight.settle_tolerance_m and speed <= self.flight.settle_speed_m_s:
+                    return st
+            if time.monotonic() > deadline and st.heartbeat_age_s() < HEARTBEAT_LOST_S:
+                raise MissionAborted(
+                    f"step timeout: vehicle did not settle at {ned} within {self.flight.step_timeout_s} s"
+                )
+            await asyncio.sleep(0.02)
+
+    # --- scans ------------------------------------------------------------------------------
+    async def _scan_for(self, step: int) -> ScanMessage:
+        """The scan of ``step`` (trigger query ``?step=k``), retried ``scan_retries`` times."""
+        for attempt in range(self.flight.scan_retries + 1):
+            self._check_stop()
+            try:
+                return await self.radar.request_scan(step, timeout_s=self.flight.scan_timeout_s)
+            except RadarUnavailable as exc:
+                log.warning("scan for step %d, attempt %d: %s", step, attempt + 1, exc)
+        raise MissionAborted(f"scan timeout at step {step} after {self.flight.scan_retries + 1} tries")
+
+    def _grid_scan(self, msg: ScanMessage) -> Scan:
+        """The scan at its reported pose, snapped to the lattice point when within 0.10 m (as the plugin)."""
+        return Scan(msg.energy_j, msg.grid_pose(self.frame, self.lattice))
+
+    # --- mission ----------------------------------------------------------------------------
+    async def _fly(self) -> None:
+        await self._wait_settled(self._guard(self.agent.position_m))
+        if self.proximity is None:
+            msg = await self._scan_for(-1)
+            self.proximity = np.asarray(msg.proximity_free, dtype=bool)
+            if self.agent.awaiting_initial_scan:
+                rec = self.agent.observe_initial(self._grid_scan(msg), msg.detector.statistic)
+                self._append_step(rec.as_dict())
+            self._checkpoint()
+        loop = asyncio.get_running_loop()
+        while not self.agent.done:
+            self._check_stop()
+            await self._ensure_link_and_mode()
+            decision = await loop.run_in_executor(None, self.agent.decide, self.proximity)
+            try:
+                setpoint = self._guard(decision.position_m, self.proximity)
+            except UnsafeSetpoint as exc:
+                raise MissionAborted(
+                    f"step {self.agent.step}: policy move refused by the guard: {exc}"
+                ) from exc
+            self.agent.apply(decision)
+            self.streamer.set(setpoint)
+            await self._wait_settled(setpoint)
+            msg = await self._scan_for(self.agent.step)
+            try:
+                record = self.agent.observe(self._grid_scan(msg), msg.detector.statistic)
+            except ScanError as exc:  # e.g. a pose outside the area: the belief is unchanged
+                raise MissionAborted(f"step {self.agent.step}: scan unusable: {exc}") from exc
+            self.proximity = np.asarray(msg.proximity_free, dtype=bool)
+            self._append_step(record.as_dict())
+            self._checkpoint()
+            self.radar.publish_state(
+                {
+                    "step": self.agent.step,
+                    "position_m": list(self.agent.position_m),
+                    "entropy_nats": self.agent.belief.entropy(),
+                }
+            )
+            log.info("step %d/%d done at %s", self.agent.step, self.mission.steps, self.agent.position_m)
+
+    async def _end_action(self) -> None:
+        action = self.flight.end_action
+        log.info("mission complete: end action %s", action)
+        self._offboard_wanted = False
+        if action == "hold":
+            await self.link.set_mode("AUTO.LOITER")
+        elif action == "land":
+            await self.link.set_mode("AUTO.LAND")
+        else:
+            await self.link.set_mode("AUTO.RTL")
+        await self.streamer.stop()
+
+    async def _hold_safely(self) -> None:
+        self._offboard_wanted = False
+        try:
+            self._checkpoint()
+        except Exception as exc:  # a checkpoint failure must not stop the hold
+            log.error("checkpoint failed: %s", exc)
+        if self.link.state.mode_name == "OFFBOARD":
+            await self.link.set_mode("AUTO.LOITER")
+
+
+class _Interrupted(Exception):
+    pass
