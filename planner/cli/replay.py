@@ -1,0 +1,96 @@
+"""``radarnav replay``: the bundled simulated vehicle + radar (a ``radarnav sim`` child process,
+which also routes Zenoh) on free loopback ports, the daemon flying the mission against it, report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+from planner.validation import ConfigError
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextlib.contextmanager
+def bundled_sim(
+    mission: Path, world: Path, seed: int, speedup: float, log_path: Path, extra: list[str] | None = None
+) -> Iterator[tuple[str, str, subprocess.Popen[bytes]]]:
+    """Start ``radarnav sim`` for ``mission``; yields (daemon mavlink endpoint, zenoh endpoint, process)."""
+    from planner.protocol.zenoh_config import free_tcp_port
+
+    udp_out, udp_in, tcp = free_udp_port(), free_udp_port(), free_tcp_port()
+    zenoh_ep = f"tcp/127.0.0.1:{tcp}"
+    cmd = [
+        sys.executable, "-m", "planner.cli", "sim", "--mission", str(mission), "--world", str(world),
+        "--seed", str(seed), "--speedup", str(speedup), "--mavlink-out", f"udp:127.0.0.1:{udp_out}",
+        "--mavlink-in", f"127.0.0.1:{udp_in}", "--zenoh-listen", zenoh_ep, *(extra or []),
+    ]  # fmt: skip
+    log = log_path.open("ab")
+    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 30.0
+        while b"sim: vehicle" not in log_path.read_bytes():
+            if proc.poll() is not None:
+                raise ConfigError(f"the simulated vehicle exited with code {proc.returncode}; see {log_path}")
+            if time.monotonic() > deadline:
+                raise ConfigError(f"the simulated vehicle did not start within 30 s; see {log_path}")
+            time.sleep(0.05)
+        yield f"udpin:127.0.0.1:{udp_out}", zenoh_ep, proc
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        log.close()
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from planner.cli.run import run_daemon
+    from planner.mission import load_mission
+
+    mission = load_mission(args.mission)
+    world = args.world or mission.world_path
+    if world is None:
+        raise ConfigError(f"mission {args.mission}: no world file (set `world:` or give --world)")
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    with bundled_sim(args.mission, Path(world), args.seed, args.speedup, out / "sim.log") as (
+        mav,
+        zep,
+        _proc,
+    ):
+        run_args = argparse.Namespace(
+            mission=args.mission, mavlink=mav, target_system=1, signing_key=None, seed=args.seed, out=out,
+            zenoh_connect=[zep], zenoh_listen=[], zenoh_mode="client", zenoh_config=None,
+        )  # fmt: skip
+        return asyncio.run(run_daemon(run_args))
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("replay", help="fly a mission against the bundled simulated vehicle on loopback")
+    p.add_argument("mission", type=Path)
+    p.add_argument("--world", type=Path, default=None, help="default: the mission's world")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--speedup",
+        type=float,
+        default=float(os.environ.get("RADARNAV_SPEEDUP", "5")),
+        help="simulated clock / wall clock (default 5)",
+    )
+    p.add_argument("--out", type=Path, required=True)
+    p.set_defaults(func=cmd_replay)
