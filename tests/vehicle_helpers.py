@@ -9,6 +9,7 @@ import math
 import socket
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -98,11 +99,12 @@ BACKLOG_TYPES = frozenset({"STATUSTEXT", "COMMAND_ACK", "PARAM_VALUE", "PING", "
 
 
 class MavClient:
-    """A pymavlink ``udpin`` connection that keeps one-off replies it skipped over.
+    """A pymavlink ``udpin`` connection read continuously by a background thread.
 
-    ``recv`` skips messages that do not match; the one-off kinds in ``BACKLOG_TYPES`` are kept so
-    that, e.g., a STATUSTEXT sent just before a COMMAND_ACK can still be read after the ACK.
-    Periodic telemetry is never kept (a stale HEARTBEAT must not answer a later question).
+    Reading all the time keeps the kernel's UDP buffer from overflowing (and dropping replies)
+    while a test is busy elsewhere. One-off replies (``BACKLOG_TYPES``) are kept until read, so a
+    STATUSTEXT or ACK that arrived before ``recv`` was called is still found; periodic telemetry is
+    only matched if it arrived after the ``recv`` call began (a stale HEARTBEAT never answers).
     """
 
     def __init__(self, port: int, signing_key: bytes | None = None, sysid: int = CLIENT_SYSID) -> None:
@@ -110,6 +112,11 @@ class MavClient:
             f"udpin:127.0.0.1:{port}", source_system=sysid, source_component=CLIENT_COMPID, dialect="common"
         )
         self.backlog: list[Any] = []
+        self.fresh: deque[tuple[float, Any]] = deque(maxlen=5000)
+        self._cv = threading.Condition()
+        self._stop = threading.Event()
+        self._reader = threading.Thread(target=self._read, name="mav-client", daemon=True)
+        self._reader.start()
         if self.recv("HEARTBEAT", 10.0) is None:
             self.close()
             raise AssertionError(f"no HEARTBEAT on port {port}")
@@ -123,24 +130,46 @@ class MavClient:
         return self.conn.mav
 
     def close(self) -> None:
-        """Close the socket."""
+        """Stop reading and close the socket."""
+        self._stop.set()
+        self._reader.join(5.0)
         self.conn.close()
 
-    def recv(self, mtype: str, timeout_s: float = 5.0, cond: Callable[[Any], bool] | None = None) -> Any:
-        """Next message of type ``mtype`` satisfying ``cond`` (or ``None`` after ``timeout_s``)."""
-        for i, msg in enumerate(self.backlog):
-            if msg.get_type() == mtype and (cond is None or cond(msg)):
-                return self.backlog.pop(i)
-        deadline = time.monotonic() + timeout_s
-        while (left := deadline - time.monotonic()) > 0:
-            msg = self.conn.recv_match(blocking=True, timeout=min(left, 0.2))
-            if msg is None:
+    def _read(self) -> None:
+        while not self._stop.is_set():
+            msg = self.conn.recv_match(blocking=True, timeout=0.1)
+            if msg is None or msg.get_type() == "BAD_DATA":
                 continue
-            if msg.get_type() == mtype and (cond is None or cond(msg)):
+            with self._cv:
+                if msg.get_type() in BACKLOG_TYPES:
+                    self.backlog = [*self.backlog[-1000:], msg]
+                else:
+                    self.fresh.append((time.monotonic(), msg))
+                self._cv.notify_all()
+
+    def _take(self, mtype: str, cond: Callable[[Any], bool] | None, since: float) -> Any:
+        if mtype in BACKLOG_TYPES:
+            for i, msg in enumerate(self.backlog):
+                if msg.get_type() == mtype and (cond is None or cond(msg)):
+                    return self.backlog.pop(i)
+            return None
+        while self.fresh:
+            arrived, msg = self.fresh.popleft()
+            if arrived >= since and msg.get_type() == mtype and (cond is None or cond(msg)):
                 return msg
-            if msg.get_type() in BACKLOG_TYPES:
-                self.backlog = [*self.backlog[-500:], msg]
         return None
+
+    def recv(self, mtype: str, timeout_s: float = 5.0, cond: Callable[[Any], bool] | None = None) -> Any:
+        """Message of type ``mtype`` satisfying ``cond`` (``None`` after ``timeout_s``); see class doc."""
+        since = time.monotonic()
+        deadline = since + timeout_s
+        with self._cv:
+            while (msg := self._take(mtype, cond, since)) is None:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._cv.wait(left)
+            return msg
 
     def command(self, cmd: int, *params: float, target: int = 1, timeout_s: float = 5.0) -> Any:
         """Send COMMAND_LONG ``cmd`` and return its COMMAND_ACK (``None`` on timeout)."""
