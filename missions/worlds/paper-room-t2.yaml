@@ -1,0 +1,10 @@
+# The reference scene of MODEL.md E.6 (the paper's Fig. 2) with the target at T2 = (10, 10) m:
+# same area and objects as paper-room.yaml, only the target differs.
+name: paper-room-t2
+area: {x_min_m: 0.0, x_max_m: 10.0, y_min_m: 0.0, y_max_m: 10.0, cell_m: 0.5}
+objects:
+  - {name: object-1, x_m: [3.0, 4.0], y_m: [1.5, 3.0]}
+  - {name: wall-segment, x_m: [5.0, 8.0], y_m: [3.5, 4.0]}
+  - {name: object-3, x_m: [6.0, 7.0], y_m: [6.0, 8.0]}
+target: {x_m: 10.0, y_m: 10.0}
+link_budget: {}   # MODEL.md C.4 defaults

@@ -1,0 +1,407 @@
+"""The mission core shared by the offline simulator and the live daemon (MODEL.md E.4).
+
+Pure and deterministic: the same mission, seed and measurements give the same decisions, so a live
+flight reproduces the offline simulation step for step. Per step k (k = 0 .. T_M - 1)::
+
+    d = agent.decide(proximity)     # proximity verdict at the current position (bool per action)
+    agent.apply(d)                  # the vehicle flies to d.position_m
+    rec = agent.observe(scan, stat) # scan + detector statistic at the new position; k += 1
+
+Randomness comes only from per-step generators seeded by (seed, stream, k): the epsilon draw uses
+``np.random.default_rng([seed, 3, k])`` (one uniform u; if u < eps(k) a uniform admissible move
+``ok[rng.integers(len(ok))]``), the random baseline ``np.random.default_rng([seed, 4, k])``.
+Nothing else is hidden: ``checkpoint()`` / ``Agent.restore`` capture the whole state.
+
+Initial scan (``policy.initial_scan``, MODEL.md E.4 option): the agent starts in phase ``initial``
+and expects ``observe_initial(scan, stat)`` (or ``observe``) with the scan taken at the start point
+before the first ``decide``. Its record has ``step = -1`` and the step counter stays 0. The offline
+simulator draws it from the step -1 streams of the radar plugin
+(``step_rng(seed, STREAM + 1000, 0)``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, fields
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from planner.math.detector import LinkBudget
+from planner.math.grid import Grid
+from planner.math.moves import ACTION_NAMES, STEP_M, action_set
+from planner.math.occupancy import OccupancyGrid, Scan, ScanError
+from planner.math.radar import RadarConfig
+from planner.mission import Mission
+from planner.policy.base import Policy, PolicyInput, destination
+from planner.policy.baselines import Fixed, Frontier, Greedy, RandomPolicy, Sweep
+from planner.policy.config import PolicyConfig, RewardConfig
+from planner.policy.lattice import HOVER_INDEX, inside
+from planner.policy.lookahead import Lookahead
+from planner.policy.rewards import RewardModel
+from planner.trajectory import load_trajectory
+
+STREAM_EPSILON = 3
+STREAM_POLICY = 4
+CHECKPOINT_VERSION = 1
+#: A scan whose pose is farther than this from the agent's lattice point is rejected.
+SCAN_POSE_TOL_M = 0.5
+
+
+def epsilon(step: int, steps: int) -> float:
+    """eq. (eps): 0.8 for k < T_M/4, 0.4 for T_M/4 <= k < T_M/2, 0 otherwise (T_M = 13: 0..3, 4..6)."""
+    if step < steps / 4.0:
+        return 0.8
+    if step < steps / 2.0:
+        return 0.4
+    return 0.0
+
+
+@lru_cache(maxsize=16)
+def _shared_model(
+    grid: Grid,
+    radar: RadarConfig,
+    clamp: float,
+    paper_form: bool,
+    reward: RewardConfig,
+    link: LinkBudget,
+    pfa: float,
+    target_m: tuple[float, float] | None,
+    predicted: str,
+    plugin: str,
+) -> RewardModel:
+    return RewardModel(
+        grid,
+        radar,
+        clamp=clamp,
+        paper_form=paper_form,
+        reward=reward,
+        link=link,
+        pfa=pfa,
+        target_m=target_m,
+        predicted=predicted,
+        plugin=plugin,
+    )
+
+
+def reward_model(mission: Mission) -> RewardModel:
+    """The mission's reward model; its geometry caches are shared by the agents of one process."""
+    p = mission.policy
+    return _shared_model(
+        mission.grid,
+        mission.radar,
+        mission.belief.clamp,
+        mission.belief.paper_form,
+        p.reward,
+        mission.detector.link,
+        mission.detector.pfa_target,
+        mission.target_m,
+        p.predicted,
+        p.plugin,
+    )
+
+
+def build_policy(mission: Mission, model: RewardModel, cfg: PolicyConfig | None = None) -> Policy:
+    p = cfg or mission.policy
+    if p.name == "lookahead":
+        return Lookahead(model, p.hover, p.horizon, p.gamma, p.truncate_horizon, p.search, p.prune)
+    if p.name == "greedy":
+        return Greedy(model, p.hover)
+    if p.name == "random":
+        return RandomPolicy(model, p.hover)
+    if p.name == "sweep":
+        return Sweep(model, mission.start_m, p.sweep_lane_steps, p.hover)
+    if p.name == "frontier":
+        return Frontier(model, mission.start_m, p.frontier_unknown, p.hover)
+    if p.trajectory is None:  # pragma: no cover - rejected by PolicyConfig
+        raise ValueError("policy 'fixed' needs a trajectory")
+    return Fixed(model, load_trajectory(p.trajectory), p.hover)
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One policy decision at step ``step``: the action and where it leads."""
+
+    step: int
+    action: int  # index into action_set(hover); 4 = stay (hover / nothing admissible)
+    action_name: str
+    position_m: tuple[float, float]  # target lattice point
+    q: float | None
+    n_evaluated: int
+    decision_time_s: float
+    explored: bool  # random epsilon move
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["position_m"] = list(self.position_m)
+        return d
+
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> Decision:
+        return Decision(**{**d, "position_m": tuple(d["position_m"])})
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """The per-step log record (one line of steps.jsonl)."""
+
+    step: int  # -1 for the initial scan
+    position_m: tuple[float, float]
+    action: str | None
+    action_index: int | None
+    explored: bool
+    q: float | None
+    n_evaluated: int
+    decision_time_s: float
+    entropy_nats: float  # realised, after the update
+    n_observed: int
+    reward_map: float  # realised r_map of the mission's reward mode
+    planned_pd: float  # P_D at the position with LOS on the MAP map before the update
+    detector_statistic: float | None
+    detected: bool | None  # Lambda > xi(P_FA*)
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["position_m"] = list(self.position_m)
+        return d
+
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> StepRecord:
+        names = {f.name for f in fields(StepRecord)}
+        return StepRecord(
+            **{k: v for k, v in d.items() if k in names} | {"position_m": tuple(d["position_m"])}
+        )
+
+
+class Agent:
+    """Belief, position, step counter and policy of one mission run (see the module docstring)."""
+
+    def __init__(self, mission: Mission, seed: int) -> None:
+        self.mission = mission
+        self.seed = int(seed)
+        self.model = reward_model(mission)
+        self.policy = build_policy(mission, self.model)
+        self.hover = mission.policy.hover
+        self.actions = action_set(self.hover)
+        self.belief = OccupancyGrid(
+            mission.grid, mission.radar, clamp=mission.belief.clamp, paper_form=mission.belief.paper_form
+        )
+        self.step = 0
+        self.records: list[StepRecord] = []
+        self._offset = (0, 0)
+        self._history: list[tuple[int, int]] = [(0, 0)]
+        self._phase = "initial" if mission.policy.initial_scan else "decide"
+        self._mask: np.ndarray | None = None
+        self._pending: Decision | None = None
+        self._h_prev = self.belief.entropy()
+
+    # --- state ---------------------------------------------------------------------------
+    @property
+    def position_m(self) -> tuple[float, float]:
+        x0, y0 = self.mission.start_m
+        return (x0 + self._offset[0] * STEP_M, y0 + self._offset[1] * STEP_M)
+
+    @property
+    def done(self) -> bool:
+        return self.step >= self.mission.steps
+
+    @property
+    def phase(self) -> str:
+        """``initial`` (awaiting the initial scan), ``decide``, ``move`` (decided), ``observe`` (moved)."""
+        return self._phase
+
+    @property
+    def awaiting_initial_scan(self) -> bool:
+        return self._phase == "initial"
+
+    @property
+    def history_m(self) -> tuple[tuple[float, float], ...]:
+        x0, y0 = self.mission.start_m
+        return tuple((x0 + i * STEP_M, y0 + j * STEP_M) for i, j in self._history)
+
+    # --- the step ------------------------------------------------------------------------
+    def first_move_mask(self, proximity: np.ndarray) -> np.ndarray:
+        """The proximity verdict AND the geofence, over ``action_set(hover)``."""
+        prox = np.asarray(proximity)
+        n = len(self.actions)
+        if prox.ndim != 1 or len(prox) not in (4, n):
+            raise ValueError(f"proximity must have one entry per move ({n}), got shape {prox.shape}")
+        prox = prox.astype(bool)
+        if len(prox) < n:  # a 4-move verdict with hover enabled: hovering in the current cell is free
+            prox = np.append(prox, True)
+        x, y = self.position_m
+        d = np.array(self.actions, dtype=float)
+        fence = inside(self.mission.grid, x + d[:, 0], y + d[:, 1])
+        out: np.ndarray = prox & fence
+        return out
+
+    def decide(self, proximity: np.ndarray) -> Decision:
+        """Choose the next move (Algorithm 1 with the epsilon draw); may be called again before apply."""
+        if self._phase == "initial":
+            raise RuntimeError("the mission has initial_scan set: call observe_initial() first")
+        if self._phase == "observe":
+            raise RuntimeError("the last move has not been observed yet: call observe()")
+        if self.done:
+            raise RuntimeError(f"the mission is complete ({self.step} of {self.mission.steps} steps)")
+        t0 = time.perf_counter()
+        mask = self.first_move_mask(proximity)
+        ok = np.flatnonzero(mask)
+        explored = False
+        q: float | None = None
+        n_eval = 0
+        if len(ok) == 0:
+            action = HOVER_INDEX
+        else:
+            if self.mission.policy.epsilon:
+                rng = np.random.default_rng([self.seed, STREAM_EPSILON, self.step])
+                explored = bool(rng.random() < epsilon(self.step, self.mission.steps))
+            if explored:
+                action = int(ok[rng.integers(len(ok))])
+            else:
+                inp = PolicyInput(
+                    belief=self.belief,
+                    position_m=self.position_m,
+                    mask=mask,
+                    step=self.step,
+                    steps=self.mission.steps,
+                    history_m=self.history_m,
+                    rng=np.random.default_rng([self.seed, STREAM_POLICY, self.step]),
+                )
+                choice = self.policy.choose(inp)
+                action, q, n_eval = choice.action, choice.q, choice.n_evaluated
+        decision = Decision(
+            step=self.step,
+            action=action,
+            action_name=ACTION_NAMES[action],
+            position_m=destination(self.position_m, action),
+            q=q,
+            n_evaluated=n_eval,
+            decision_time_s=time.perf_counter() - t0,
+            explored=explored,
+        )
+        self._mask, self._pending, self._phase = mask, decision, "move"
+        return decision
+
+    def apply(self, decision: Decision) -> tuple[float, float]:
+        """Move to the decision's lattice point; a move the last verdict did not allow is refused."""
+        if self._phase != "move" or self._mask is None:
+            raise ValueError("apply() needs a decide() of this step first")
+        if decision.step != self.step:
+            raise ValueError(f"decision is for step {decision.step}, the agent is at step {self.step}")
+        a = decision.action
+        if a != HOVER_INDEX and not (0 <= a < len(self._mask) and self._mask[a]):
+            raise ValueError(
+                f"move {ACTION_NAMES[a] if 0 <= a < len(ACTION_NAMES) else a!r} from {self.position_m} "
+                "is not admissible (proximity verdict / geofence)"
+            )
+        want = destination(self.position_m, a)
+        if math.dist(want, decision.position_m) > 1e-9:
+            raise ValueError(f"decision position {decision.position_m} does not match move {a} ({want})")
+        if a != HOVER_INDEX:
+            dx, dy = self.actions[a]
+            self._offset = (self._offset[0] + round(dx / STEP_M), self._offset[1] + round(dy / STEP_M))
+        self._history.append(self._offset)
+        self._phase = "observe"
+        return self.position_m
+
+    def _check_measurement(self, scan: Scan, detector_statistic: float | None) -> None:
+        if detector_statistic is not None and not math.isfinite(detector_statistic):
+            raise ScanError(f"detector statistic = {detector_statistic!r} is not finite")
+        p = scan.pose
+        x, y = self.position_m
+        if not (math.isfinite(p.x_m) and math.isfinite(p.y_m)):
+            raise ScanError(f"scan pose {p} is not finite")
+        if math.hypot(p.x_m - x, p.y_m - y) > SCAN_POSE_TOL_M:
+            raise ScanError(
+                f"scan pose ({p.x_m:.3f}, {p.y_m:.3f}) m is more than {SCAN_POSE_TOL_M} m from the "
+                f"agent's position ({x}, {y}) m"
+            )
+
+    def _record(self, scan: Scan, stat: float | None, decision: Decision | None, step: int) -> StepRecord:
+        self._check_measurement(scan, stat)
+        here = self.model.position(*self.position_m)
+        planned_pd = float(self.model.detection_reward([here], self.belief.map_hat())[0])
+        self.belief.update(scan)  # raises ScanError and leaves the belief unchanged on a bad scan
+        h = self.belief.entropy()
+        rec = StepRecord(
+            step=step,
+            position_m=self.position_m,
+            action=None if decision is None else decision.action_name,
+            action_index=None if decision is None else decision.action,
+            explored=False if decision is None else decision.explored,
+            q=None if decision is None else decision.q,
+            n_evaluated=0 if decision is None else decision.n_evaluated,
+            decision_time_s=0.0 if decision is None else decision.decision_time_s,
+            entropy_nats=h,
+            n_observed=int(self.belief.observed.sum()),
+            reward_map=float(self.model.r_map(h, self._h_prev)),
+            planned_pd=planned_pd,
+            detector_statistic=None if stat is None else float(stat),
+            detected=None if stat is None else bool(stat > self.model.xi),
+        )
+        self._h_prev = h
+        self.records.append(rec)
+        return rec
+
+    def observe_initial(self, scan: Scan, detector_statistic: float | None = None) -> StepRecord:
+        """The scan at the start point before the first decision (``initial_scan``); record step -1."""
+        if self._phase != "initial":
+            raise RuntimeError("no initial scan expected (policy.initial_scan is off or it was taken)")
+        rec = self._record(scan, detector_statistic, None, -1)
+        self._phase = "decide"
+        return rec
+
+    def observe(self, scan: Scan, detector_statistic: float) -> StepRecord:
+        """Update the belief with the scan at the reached point, log the step, advance k."""
+        if self._phase == "initial":
+            return self.observe_initial(scan, detector_statistic)
+        if self._phase != "observe":
+            raise RuntimeError("observe() needs decide() and apply() of this step first")
+        rec = self._record(scan, detector_statistic, self._pending, self.step)
+        self.step += 1
+        self._phase, self._mask, self._pending = "decide", None, None
+        return rec
+
+    # --- persistence ---------------------------------------------------------------------
+    def checkpoint(self) -> dict[str, Any]:
+        """JSON-serialisable state; ``Agent.restore(mission, seed, data)`` continues bit-identically."""
+        return {
+            "version": CHECKPOINT_VERSION,
+            "mission": self.mission.name,
+            "seed": self.seed,
+            "step": self.step,
+            "phase": self._phase,
+            "offset": list(self._offset),
+            "history": [list(o) for o in self._history],
+            "logodds": self.belief.logodds.tolist(),
+            "observed": self.belief.observed.tolist(),
+            "h_prev": self._h_prev,
+            "mask": None if self._mask is None else self._mask.tolist(),
+            "pending": None if self._pending is None else self._pending.as_dict(),
+            "records": [r.as_dict() for r in self.records],
+        }
+
+    @classmethod
+    def restore(cls, mission: Mission, seed: int, data: dict[str, Any]) -> Agent:
+        if data.get("version") != CHECKPOINT_VERSION:
+            raise ValueError(f"checkpoint version {data.get('version')!r}, expected {CHECKPOINT_VERSION}")
+        agent = cls(mission, seed)
+        lo = np.asarray(data["logodds"], dtype=float)
+        obs = np.asarray(data["observed"], dtype=bool)
+        if lo.shape != mission.grid.shape or obs.shape != mission.grid.shape:
+            raise ValueError(f"checkpoint belief has shape {lo.shape}, the mission grid {mission.grid.shape}")
+        if data["phase"] not in ("initial", "decide", "move", "observe"):
+            raise ValueError(f"checkpoint phase {data['phase']!r} is unknown")
+        agent.belief.logodds = lo
+        agent.belief.observed = obs
+        agent.step = int(data["step"])
+        agent._phase = data["phase"]
+        agent._offset = (int(data["offset"][0]), int(data["offset"][1]))
+        agent._history = [(int(i), int(j)) for i, j in data["history"]]
+        agent._h_prev = float(data["h_prev"])
+        agent._mask = None if data["mask"] is None else np.asarray(data["mask"], dtype=bool)
+        agent._pending = None if data["pending"] is None else Decision.from_dict(data["pending"])
+        agent.records = [StepRecord.from_dict(r) for r in data["records"]]
+        return agent

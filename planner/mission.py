@@ -1,0 +1,216 @@
+"""Mission files (YAML): area, start, altitude, T_M, radar, detector, target hypothesis, policy, flight.
+
+``load_mission(path)`` validates with pydantic (unknown keys are errors) and raises
+``planner.validation.ConfigError`` with one line per problem naming the field and the bad value.
+Relative paths (``world``, ``policy.trajectory`` files) are resolved against the mission file's
+directory. The planner never reads the world file: only ``sim`` does (``sim.offline.load_sim_mission``
+also checks that the start is not inside an object of the world).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+
+from planner.math.detector import LinkBudget
+from planner.math.grid import Grid
+from planner.math.moves import STEP_M
+from planner.math.occupancy import CLAMP_DEFAULT
+from planner.math.radar import RadarConfig
+from planner.policy.config import PolicyConfig
+from planner.trajectory import TRAJECTORY_DIR
+from planner.validation import ConfigError, load_yaml, validate_model
+
+VEHICLE_ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}$"
+
+
+class MissionArea(BaseModel):
+    """The mapping lattice: cells of ``cell_m`` centred on ``x_min_m + i cell_m`` (MODEL.md E.6)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    x_min_m: float = 0.0
+    x_max_m: float = 10.0
+    y_min_m: float = 0.0
+    y_max_m: float = 10.0
+    cell_m: float = Field(0.5, gt=0)
+
+    @field_validator("cell_m")
+    @classmethod
+    def _divides_step(cls, v: float) -> float:
+        ratio = STEP_M / v
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError(f"the 1 m move must be a whole number of cells (1 m / cell_m = {ratio:g})")
+        return v
+
+    @field_validator("x_max_m", "y_max_m")
+    @classmethod
+    def _ordered(cls, v: float, info: ValidationInfo) -> float:
+        lo = info.data.get("x_min_m" if info.field_name == "x_max_m" else "y_min_m")
+        if lo is not None and not v > lo:
+            raise ValueError(f"must be greater than the minimum {lo}")
+        return v
+
+    def grid(self) -> Grid:
+        try:
+            return Grid(self.x_min_m, self.x_max_m, self.y_min_m, self.y_max_m, self.cell_m)
+        except ValueError as exc:
+            raise ConfigError(f"area: {exc}") from None
+
+
+class BeliefConfig(BaseModel):
+    """Occupancy estimator options (MODEL.md B.3/B.4)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    clamp: float = Field(CLAMP_DEFAULT, gt=0, description="log-odds clamp L")
+    paper_form: bool = False
+
+
+class DetectorConfig(BaseModel):
+    """Target detector: P_FA* and the link budget the planner assumes (MODEL.md C)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    pfa_target: float = Field(1e-3, gt=0.0, lt=1.0)
+    link: LinkBudget = LinkBudget()
+
+
+class FlightConfig(BaseModel):
+    """Live flight parameters (used by the daemon only; the offline simulator ignores them)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    origin_ned_m: tuple[float, float] = (0.0, 0.0)
+    settle_tolerance_m: float = Field(0.35, gt=0)
+    settle_speed_m_s: float = Field(0.2, gt=0)
+    step_timeout_s: float = Field(60.0, gt=0)
+    scan_timeout_s: float = Field(5.0, gt=0)
+    scan_retries: int = Field(2, ge=0)
+    end_action: Literal["hold", "land", "rtl"] = "hold"
+    vehicle_id: str = Field("uav1", pattern=VEHICLE_ID_PATTERN)
+    setpoint_rate_hz: float = Field(20.0, ge=10.0)
+
+    @field_validator("origin_ned_m")
+    @classmethod
+    def _finite(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not all(math.isfinite(c) for c in v):
+            raise ValueError("must be finite")
+        return v
+
+
+def _area_of(info: ValidationInfo) -> Grid | None:
+    area = info.data.get("area")
+    if not isinstance(area, MissionArea):
+        return None
+    try:
+        return area.grid()
+    except ConfigError:
+        return None
+
+
+class Mission(BaseModel):
+    """One mission: where, how long, with which sensors, and which policy (MODEL.md E.4)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    name: str = Field(min_length=1)
+    description: str = ""
+    area: MissionArea = MissionArea()
+    start_m: tuple[float, float] = (1.0, 4.5)
+    altitude_m: float = Field(1.5, gt=0)
+    steps: int = Field(13, ge=1, description="T_M")
+    radar: RadarConfig = RadarConfig()
+    belief: BeliefConfig = BeliefConfig()
+    detector: DetectorConfig = DetectorConfig()
+    target_m: tuple[float, float] | None = None
+    policy: PolicyConfig = PolicyConfig()
+    world: str | None = Field(None, description="world file for simulation (relative to the mission file)")
+    flight: FlightConfig = FlightConfig()
+
+    @field_validator("start_m")
+    @classmethod
+    def _start_inside(cls, v: tuple[float, float], info: ValidationInfo) -> tuple[float, float]:
+        g = _area_of(info)
+        if g is None:
+            return v
+        if not g.contains(*v):
+            raise ValueError(
+                f"start is outside the area [{g.x_min_m}, {g.x_max_m}] x [{g.y_min_m}, {g.y_max_m}] m"
+            )
+        cx, cy = g.centre_m(*g.index(*v))
+        if abs(cx - v[0]) > 1e-6 or abs(cy - v[1]) > 1e-6:
+            raise ValueError(f"start is not a cell centre of the area (cell_m = {g.cell_m} m)")
+        return v
+
+    @field_validator("target_m")
+    @classmethod
+    def _target_inside(
+        cls, v: tuple[float, float] | None, info: ValidationInfo
+    ) -> tuple[float, float] | None:
+        g = _area_of(info)
+        if v is None or g is None:
+            return v
+        if not g.contains(*v):
+            raise ValueError(
+                f"target hypothesis is outside the area [{g.x_min_m}, {g.x_max_m}] x "
+                f"[{g.y_min_m}, {g.y_max_m}] m"
+            )
+        return v
+
+    @property
+    def grid(self) -> Grid:
+        return self.area.grid()
+
+    @property
+    def world_path(self) -> Path | None:
+        return None if self.world is None else Path(self.world)
+
+
+def _resolve(base: Path, value: str) -> str:
+    p = Path(value).expanduser()
+    return str(p if p.is_absolute() else (base / p).resolve())
+
+
+def resolve_trajectory(value: str, base: Path) -> str:
+    """A bundled trajectory name (``T1``) stays as is; anything else is a path relative to ``base``."""
+    if re.fullmatch(r"[A-Za-z0-9_-]+", value) and (TRAJECTORY_DIR / f"{value}.yaml").exists():
+        return value
+    return _resolve(base, value)
+
+
+def mission_from_data(data: object, source: str, base_dir: Path | str = ".") -> Mission:
+    """Validate a mission mapping (as read from YAML) and resolve its relative paths against ``base_dir``."""
+    m = validate_model(Mission, data, source)
+    base = Path(base_dir)
+    update: dict[str, object] = {}
+    if m.world is not None:
+        world = _resolve(base, m.world)
+        if not Path(world).is_file():
+            raise ConfigError(f"{source}: world = {m.world!r}: no such file ({world})")
+        update["world"] = world
+    if m.policy.trajectory is not None:
+        traj = resolve_trajectory(m.policy.trajectory, base)
+        from planner.trajectory import load_trajectory
+
+        try:
+            t = load_trajectory(traj)
+        except ConfigError as exc:
+            raise ConfigError(f"{source}: policy.trajectory = {m.policy.trajectory!r}: {exc}") from None
+        if tuple(t.start_m) != tuple(m.start_m) and m.policy.name == "fixed":
+            raise ConfigError(
+                f"{source}: policy.trajectory = {m.policy.trajectory!r}: starts at {list(t.start_m)}, "
+                f"not at the mission start_m {list(m.start_m)}"
+            )
+        update["policy"] = m.policy.model_copy(update={"trajectory": traj})
+    return m.model_copy(update=update) if update else m
+
+
+def load_mission(path: Path | str) -> Mission:
+    """Read, validate and resolve a mission file; raises ``ConfigError`` naming the field and value."""
+    p = Path(path)
+    return mission_from_data(load_yaml(p), str(p), p.parent)

@@ -1,0 +1,63 @@
+"""The policy interface: every policy sees only the belief, its position, the proximity verdict,
+the step counter and the mission's target hypothesis (inside its ``RewardModel``), never a world."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.math.moves import ACTION_NAMES, STEP_M, action_set
+from planner.math.occupancy import OccupancyGrid
+from planner.policy.lattice import HOVER_INDEX
+from planner.policy.rewards import RewardModel
+
+
+@dataclass(frozen=True)
+class PolicyInput:
+    belief: OccupancyGrid
+    position_m: tuple[float, float]
+    #: admissible first moves over ``action_set(hover)``: the proximity verdict AND the geofence
+    mask: np.ndarray
+    step: int
+    steps: int
+    #: start followed by every position reached so far (the current one last)
+    history_m: tuple[tuple[float, float], ...]
+    rng: np.random.Generator
+
+
+@dataclass(frozen=True)
+class Choice:
+    action: int  # index into action_set(hover); HOVER_INDEX = stay (hover / no admissible move)
+    q: float | None = None
+    n_evaluated: int = 0
+
+
+class Policy(ABC):
+    """A pure function of its input (and its construction parameters)."""
+
+    name: str = "policy"
+
+    def __init__(self, model: RewardModel, hover: bool = False) -> None:
+        self.model = model
+        self.hover = hover
+
+    @abstractmethod
+    def choose(self, inp: PolicyInput) -> Choice: ...
+
+
+def action_name(index: int) -> str:
+    return ACTION_NAMES[index]
+
+
+def destination(position_m: tuple[float, float], action: int) -> tuple[float, float]:
+    dx, dy = (0.0, 0.0) if action == HOVER_INDEX else action_set(True)[action]
+    return (position_m[0] + dx, position_m[1] + dy)
+
+
+def hover_choice() -> Choice:
+    return Choice(HOVER_INDEX, None, 0)
+
+
+__all__ = ["HOVER_INDEX", "STEP_M", "Choice", "Policy", "PolicyInput", "action_name", "destination"]

@@ -1,0 +1,464 @@
+"""Algorithm 1: exhaustive finite-horizon look-ahead (MODEL.md E.2) with the exact speed-ups of E.5.
+
+For every admissible action sequence a_0..a_{T_H-1} (first move: the proximity verdict; deeper
+moves: the MAP map; geofence always; a node with no admissible move hovers in place)
+
+    Q(seq) = sum_{j=0}^{T_H-1} gamma^j r_{k+j+1}
+
+and the UAV executes the first action of the best sequence. Ties: ``rewards.choose_first_within``.
+
+``search`` (the default engine) evaluates the prefix tree level by level with numpy instead of a
+Python DFS; it is exact, and uses
+
+1. the prefix tree: each node's reward is computed once, from its parent's incremental state;
+2. per-position caches: footprint, mu1/mu0 (the episode), P_D with LOS on the MAP map (the decision);
+3. incremental entropy: H_child = H_parent + sum over the new footprint of (Hbar_child - Hbar_parent),
+   with *strong* cells (saturated by one visit) costing a gather instead of two logarithms;
+4. memoisation (option A): node entropies are computed once per distinct multiset of visited
+   positions, and nodes with the same (multiset, current position) share their whole subtree, whose
+   best discounted return is computed once by a backward max over the levels (the prefix returns
+   of the merged nodes differ and stay separate);
+5. branch-and-bound: a state is dropped when its best prefix return plus the bound of E.5,
+   ``sum_t gamma^t [w_map r_map(max(H_floor, H_node - dH_max)) + w_d Pmax_D]``, is below a lower
+   bound (the return of the greedy roll-out) by more than ``Q_TOL`` (strict), so every sequence
+   whose Q is within ``Q_TOL`` of the optimum survives and the argmax and tie-break are unchanged.
+   dH_max is the node's entropy above its floor over the cells within R_max + r of its position
+   (a superset of the footprints reachable in r steps); Pmax_D the best P_D within r steps.
+   Only for the modes whose r_map decreases with H (not ``gain``).
+
+``brute_force`` is the reference: it enumerates every sequence with ``planner.math.moves`` and
+recomputes each node's predicted entropy from scratch on the whole grid.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.math.entropy import entropy_of_logodds, sigmoid
+from planner.math.moves import STEP_M, action_set, move_admissible
+from planner.policy.base import Choice, Policy, PolicyInput, hover_choice
+from planner.policy.lattice import HOVER_INDEX, admissible, ball, inside
+from planner.policy.rewards import Q_TOL, PositionData, RewardModel, choose_first_within, hbar, split_parts
+
+_CHUNK = 4096  # multisets per vectorised block (bounds the temporaries)
+_PACK_BITS = 62  # pack a sorted multiset into one int64 while P**T stays below 2**62
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    action: int  # index into action_set(hover); HOVER_INDEX when no first move is admissible
+    q: float | None  # Q of the chosen action
+    q_actions: tuple[float, ...]  # best Q per first action (-inf: inadmissible or pruned)
+    n_evaluated: int  # node rewards evaluated (distinct multisets for option A)
+    n_pruned: int = 0
+
+
+def _hover_result(n_actions: int) -> SearchResult:
+    return SearchResult(HOVER_INDEX, None, tuple([-math.inf] * n_actions), 0, 0)
+
+
+def _finish(q_actions: np.ndarray, n_eval: int, n_pruned: int) -> SearchResult:
+    a = choose_first_within(q_actions)
+    return SearchResult(a, float(q_actions[a]), tuple(float(v) for v in q_actions), n_eval, n_pruned)
+
+
+class _Setup:
+    """Everything about one decision that does not depend on the path: positions of the L1 ball,
+    admissible moves on the MAP map, P_D, the local cell set U and padded per-position arrays."""
+
+    def __init__(
+        self,
+        model: RewardModel,
+        logodds: np.ndarray,
+        position_m: tuple[float, float],
+        mask: np.ndarray,
+        horizon: int,
+        hover: bool,
+    ) -> None:
+        grid = model.grid
+        self.model = model
+        self.T = horizon
+        self.hover = hover
+        b = ball(horizon, hover)
+        self.n_pos = len(b.offsets)
+        x0, y0 = position_m
+        xs = x0 + b.offsets[:, 0] * STEP_M
+        ys = y0 + b.offsets[:, 1] * STEP_M
+        self.xs, self.ys = xs, ys
+        ins = inside(grid, xs, ys)
+        self.occ = np.asarray(logodds) > 0.0
+        adm = admissible(grid, self.occ, xs, ys, hover) & (b.neighbours >= 0) & ins[:, None]
+        nxt = np.where(adm, b.neighbours, -1)
+        dead = ~(nxt >= 0).any(axis=1)
+        fallback = np.where(dead & ins, np.arange(self.n_pos), -1)
+        self.nxt = np.concatenate([nxt, fallback[:, None]], axis=1)
+        root = np.where(np.asarray(mask, dtype=bool), b.neighbours[0], -1)
+        self.root = np.concatenate([root, [-1]])[None, :]
+        self.n_act = len(mask)
+
+        idx_in = np.flatnonzero(ins)
+        pdata = [model.position(float(xs[i]), float(ys[i])) for i in idx_in]
+        self.pdata: dict[int, PositionData] = dict(zip(idx_in.tolist(), pdata, strict=True))
+        self.pd = np.zeros(self.n_pos)
+        self.pd[idx_in] = model.detection_reward(pdata, self.occ)
+
+        if model.radar.occlusion:
+            parts = [split_parts(p.cells, *model.visible_mu(p, self.occ)) for p in pdata]
+        else:
+            parts = [p.parts for p in pdata]
+        used = np.zeros(grid.n_cells, dtype=bool)
+        for p in pdata:
+            used[p.cells] = True
+        self.U = np.flatnonzero(used)
+        nu = len(self.U)
+        self.dummy = nu
+        g2l = np.full(grid.n_cells, nu, dtype=np.int64)
+        g2l[self.U] = np.arange(nu)
+
+        def pad(arrays: list[np.ndarray], fill: float, dtype: type) -> np.ndarray:
+            width = max((len(a) for a in arrays), default=0)
+            out: np.ndarray = np.full((self.n_pos, max(width, 1)), fill, dtype=dtype)
+            if arrays:
+                lens = np.array([len(a) for a in arrays])
+                rows = np.repeat(idx_in, lens)
+                cols = np.arange(lens.sum()) - np.repeat(np.cumsum(lens) - lens, lens)
+                out[rows, cols] = np.concatenate(arrays) if lens.sum() else []
+            return out
+
+        self.S_idx = pad([g2l[pt[0]] for pt in parts], nu, np.int64)
+        self.W_idx = pad([g2l[pt[1]] for pt in parts], nu, np.int64)
+        self.W_m1 = pad([pt[2] for pt in parts], 0.0, float)
+        self.W_m0 = pad([pt[3] for pt in parts], 0.0, float)
+
+        L = model.clamp
+        flat = np.asarray(logodds, dtype=float).ravel()
+        self.lU = np.append(flat[self.U], 0.0)
+        self.bU = sigmoid(self.lU)
+        self.M1_root = np.zeros(nu + 1)
+        self.M0_root = np.zeros(nu + 1)
+        self.M1_root[nu], self.M0_root[nu] = math.inf, -math.inf
+        self.Hb_root = hbar(self.lU, self.bU, self.M1_root, self.M0_root, L)
+        self.hsat = hbar(self.lU, self.bU, np.full(nu + 1, math.inf), np.full(nu + 1, -math.inf), L)
+        self.H_root = model.entropy(flat)
+        self.flat = flat
+
+    # --- option A: child multisets from parent multisets ------------------------------------
+    def expand(
+        self,
+        pm: np.ndarray,
+        q: np.ndarray,
+        M1: np.ndarray,
+        M0: np.ndarray,
+        Hb: np.ndarray,
+        H: np.ndarray,
+        keep: bool,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
+        """Entropy of the multisets parent ``pm`` + position ``q`` (and their state if ``keep``)."""
+        m = len(pm)
+        Hc = np.empty(m)
+        states = (np.empty((m, M1.shape[1])), np.empty((m, M1.shape[1])), np.empty((m, M1.shape[1])))
+        L = self.model.clamp
+        for lo in range(0, m, _CHUNK):
+            sl = slice(lo, min(m, lo + _CHUNK))
+            pmc, qc = pm[sl], q[sl]
+            rows = pmc[:, None]
+            si, wi = self.S_idx[qc], self.W_idx[qc]
+            d = (self.hsat[si] - Hb[rows, si]).sum(axis=1)
+            m1 = M1[rows, wi] + self.W_m1[qc]
+            m0 = M0[rows, wi] + self.W_m0[qc]
+            hw = hbar(self.lU[wi], self.bU[wi], m1, m0, L)
+            d += (hw - Hb[rows, wi]).sum(axis=1)
+            Hc[sl] = H[pmc] + d
+            if keep:
+                r = np.arange(len(pmc))[:, None]
+                a1, a0, ah = M1[pmc], M0[pmc], Hb[pmc]
+                a1[r, si], a0[r, si], ah[r, si] = math.inf, -math.inf, self.hsat[si]
+                a1[r, wi], a0[r, wi], ah[r, wi] = m1, m0, hw
+                states[0][sl], states[1][sl], states[2][sl] = a1, a0, ah
+        return Hc, (states if keep else None)
+
+    # --- bounds (E.5 item 5) -------------------------------------------------------------------
+    def bound_tables(self) -> tuple[list[np.ndarray], np.ndarray, np.ndarray, float]:
+        """Per remaining-step count r: cell masks (P, U+1) and best P_D (P,); floors hmin, H_floor."""
+        grid = self.model.grid
+        ix, iy = np.unravel_index(self.U, grid.shape)
+        cx, cy = grid.x_min_m + ix * grid.cell_m, grid.y_min_m + iy * grid.cell_m
+        dist = np.hypot(self.xs[:, None] - cx[None, :], self.ys[:, None] - cy[None, :])
+        b = ball(self.T, self.hover)
+        l1 = np.abs(b.offsets[:, None, :] - b.offsets[None, :, :]).sum(axis=2)
+        valid = np.zeros(self.n_pos, dtype=bool)
+        valid[list(self.pdata)] = True
+        r_max = self.model.radar.r_max_m
+        masks: list[np.ndarray] = [np.zeros((0, 0))]
+        pdmax = np.full((self.T + 1, self.n_pos), -math.inf)
+        for r in range(1, self.T + 1):
+            mk = np.zeros((self.n_pos, len(self.U) + 1))
+            mk[:, :-1] = dist <= r_max + r * STEP_M + 1e-9
+            masks.append(mk)
+            near = (l1 <= r) & valid[None, :]
+            pdmax[r] = np.where(near, self.pd[None, :], -math.inf).max(axis=1)
+        hmin = self.hsat - 1e-12
+        hmin[-1] = self.hsat[-1]
+        h_floor = self.H_root - float(entropy_of_logodds(self.lU[:-1]).sum()) + float(hmin[:-1].sum())
+        return masks, pdmax, hmin, max(h_floor, 1e-12)
+
+
+def _pack(sorted_rows: np.ndarray, base: int) -> np.ndarray:
+    t = sorted_rows.shape[1]
+    if t * math.log2(max(base, 2)) < _PACK_BITS:
+        pows = base ** np.arange(t, dtype=np.int64)
+        out: np.ndarray = (sorted_rows * pows[None, :]).sum(axis=1)
+        return out
+    _, inv = np.unique(sorted_rows, axis=0, return_inverse=True)
+    return np.asarray(inv, dtype=np.int64).ravel()
+
+
+def _segment_max(values: np.ndarray, seg: np.ndarray, n: int) -> np.ndarray:
+    """max of ``values`` per segment id ``seg`` (sorted, every id 0..n-1 present)."""
+    starts = np.flatnonzero(np.concatenate([[True], seg[1:] != seg[:-1]]))
+    out: np.ndarray = np.maximum.reduceat(values, starts)
+    if len(out) != n:  # pragma: no cover - every kept state has at least one edge (fallback)
+        raise AssertionError("segment ids are not contiguous")
+    return out
+
+
+def _greedy_rollout(s: _Setup, gamma: float) -> float:
+    """Return of the greedy path (best immediate reward first): a lower bound on max Q."""
+    model = s.model
+    M1, M0, Hb = s.M1_root[None].copy(), s.M0_root[None].copy(), s.Hb_root[None].copy()
+    H = np.array([s.H_root])
+    pos, total = 0, 0.0
+    for t in range(s.T):
+        row = s.root[0] if t == 0 else s.nxt[pos]
+        cand = row[row >= 0]
+        Hc, st = s.expand(np.zeros(len(cand), dtype=np.int64), cand, M1, M0, Hb, H, True)
+        r = model.reward(Hc, H[0], s.pd[cand])
+        k = choose_first_within(r)
+        total += gamma**t * float(r[k])
+        assert st is not None
+        M1, M0, Hb = st[0][k : k + 1], st[1][k : k + 1], st[2][k : k + 1]
+        H = Hc[k : k + 1]
+        pos = int(cand[k])
+    return total
+
+
+def search(
+    model: RewardModel,
+    logodds: np.ndarray,
+    position_m: tuple[float, float],
+    mask: np.ndarray,
+    horizon: int,
+    gamma: float,
+    hover: bool = False,
+    prune: bool = True,
+) -> SearchResult:
+    """The optimised exact search (see the module docstring)."""
+    mask = np.asarray(mask, dtype=bool)
+    if not mask.any():
+        return _hover_result(len(mask))
+    s = _Setup(model, logodds, position_m, mask, horizon, hover)
+    if model.predicted == "B":
+        return _search_plugin(s, gamma)
+    T, P = horizon, s.n_pos
+    use_bb = prune and model.monotone_map_reward and T >= 3
+    if use_bb:
+        lower = _greedy_rollout(s, gamma)
+        masks, pdmax, hmin, h_floor = s.bound_tables()
+        wm, wd = model.reward_cfg.w_map, model.reward_cfg.w_d
+    # level-0 state: the root
+    ms_M1, ms_M0, ms_Hb = s.M1_root[None], s.M0_root[None], s.Hb_root[None]
+    ms_H = np.array([s.H_root])
+    st_pos = np.zeros(1, dtype=np.int64)
+    st_ms = np.zeros(1, dtype=np.int64)
+    st_S = np.zeros((1, 0), dtype=np.int64)
+    st_best = np.zeros(1)
+    levels: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    n_eval = n_pruned = 0
+    for t in range(1, T + 1):
+        rows = s.root if t == 1 else s.nxt[st_pos]
+        e_s, e_a = np.nonzero(rows >= 0)
+        e_q = rows[e_s, e_a]
+        S_child = np.sort(np.concatenate([st_S[e_s], e_q[:, None]], axis=1), axis=1)
+        _, ms_first, ms_inv = np.unique(_pack(S_child, P), return_index=True, return_inverse=True)
+        ms_inv = ms_inv.ravel()
+        _, st_first, st_inv = np.unique(ms_inv * P + e_q, return_index=True, return_inverse=True)
+        st_inv = st_inv.ravel()
+        keep_state = t < T
+        pm = st_ms[e_s[ms_first]]
+        Hc, states = s.expand(pm, e_q[ms_first], ms_M1, ms_M0, ms_Hb, ms_H, keep_state)
+        n_eval += len(ms_first)
+        r_e = model.reward(Hc[ms_inv], ms_H[st_ms[e_s]], s.pd[e_q])
+        c_pos, c_ms, c_S = e_q[st_first], ms_inv[st_first], S_child[st_first]
+        if use_bb and keep_state:
+            assert states is not None
+            c_best = np.full(len(st_first), -math.inf)
+            np.maximum.at(c_best, st_inv, st_best[e_s] + gamma ** (t - 1) * r_e)
+            above = np.maximum(states[2][c_ms] - hmin[None, :], 0.0)
+            ub = c_best.copy()
+            H_node = Hc[c_ms]
+            for j in range(1, T - t + 1):
+                dh = np.einsum("nu,nu->n", above, masks[j][c_pos])
+                h_lb = np.maximum(h_floor, H_node - dh)
+                ub += gamma ** (t + j - 1) * (wm * model.r_map(h_lb, h_lb) + wd * pdmax[j][c_pos])
+            keep = ub >= lower - Q_TOL
+            n_pruned += int((~keep).sum())
+            new_index = np.where(keep, np.cumsum(keep) - 1, -1)
+            st_inv = new_index[st_inv]
+            c_pos, c_ms, c_S, st_best = c_pos[keep], c_ms[keep], c_S[keep], c_best[keep]
+        levels.append((e_s, e_a, st_inv, r_e))
+        if keep_state:
+            assert states is not None
+            ms_M1, ms_M0, ms_Hb = states
+            ms_H = Hc
+            st_pos, st_ms, st_S = c_pos, c_ms, c_S
+            if len(st_pos) == 0:  # pragma: no cover - the greedy path always survives
+                raise AssertionError("branch-and-bound pruned every state")
+    # backward pass: best discounted return of each state's subtree
+    V = np.zeros(int(levels[-1][2].max()) + 1)  # leaves: no future
+    q_actions = np.full(s.n_act, -math.inf)
+    for t in range(T, 0, -1):
+        e_s, e_a, st_inv, r_e = levels[t - 1]
+        child_v = np.where(st_inv >= 0, V[np.maximum(st_inv, 0)], -math.inf)
+        val = gamma ** (t - 1) * r_e + child_v
+        if t > 1:
+            V = _segment_max(val, e_s, int(e_s.max()) + 1)
+        else:
+            q_actions[e_a] = val
+    return _finish(q_actions, n_eval, n_pruned)
+
+
+def _search_plugin(s: _Setup, gamma: float) -> SearchResult:
+    """Option B: every node carries its own predicted log-odds on U (order matters, no memo)."""
+    model = s.model
+    L = model.clamp
+    loc = {i: np.searchsorted(s.U, p.cells) for i, p in s.pdata.items()}
+    n_u = len(s.U)
+    Ls = s.flat[s.U][None, :].copy()
+    Es = entropy_of_logodds(Ls)
+    Hs = np.array([s.H_root])
+    st_pos = np.zeros(1, dtype=np.int64)
+    levels = []
+    n_eval = 0
+    for t in range(1, s.T + 1):
+        rows = s.root if t == 1 else s.nxt[st_pos]
+        e_s, e_a = np.nonzero(rows >= 0)
+        e_q = rows[e_s, e_a]
+        n_e = len(e_s)
+        Lc = Ls[e_s] if t < s.T else np.empty((n_e, n_u))
+        Ec = Es[e_s] if t < s.T else np.empty((n_e, n_u))
+        Hc = np.empty(n_e)
+        for q in np.unique(e_q):
+            sel = np.flatnonzero(e_q == q)
+            li = loc[int(q)]
+            lp = Ls[e_s[sel]][:, li]
+            lnew = np.clip(lp + model.plugin_llr(s.pdata[int(q)], lp), -L, L)
+            enew = entropy_of_logodds(lnew)
+            Hc[sel] = Hs[e_s[sel]] + (enew - Es[e_s[sel]][:, li]).sum(axis=1)
+            if t < s.T:
+                Lc[sel[:, None], li[None, :]] = lnew
+                Ec[sel[:, None], li[None, :]] = enew
+        n_eval += n_e
+        r_e = model.reward(Hc, Hs[e_s], s.pd[e_q])
+        levels.append((e_s, e_a, np.arange(n_e), r_e))
+        Ls, Es, Hs, st_pos = Lc, Ec, Hc, e_q
+    V = np.zeros(len(levels[-1][2]))
+    q_actions = np.full(s.n_act, -math.inf)
+    for t in range(s.T, 0, -1):
+        e_s, e_a, st_inv, r_e = levels[t - 1]
+        val = gamma ** (t - 1) * r_e + V[st_inv]
+        if t > 1:
+            V = _segment_max(val, e_s, int(e_s.max()) + 1)
+        else:
+            q_actions[e_a] = val
+    return _finish(q_actions, n_eval, 0)
+
+
+def brute_force(
+    model: RewardModel,
+    logodds: np.ndarray,
+    position_m: tuple[float, float],
+    mask: np.ndarray,
+    horizon: int,
+    gamma: float,
+    hover: bool = False,
+) -> SearchResult:
+    """Reference: every admissible sequence, each node's entropy recomputed on the whole grid."""
+    mask = np.asarray(mask, dtype=bool)
+    actions = action_set(hover)
+    if not mask.any():
+        return _hover_result(len(actions))
+    grid = model.grid
+    occ = np.asarray(logodds) > 0.0
+    h0 = model.entropy(logodds)
+    best = np.full(len(actions), -math.inf)
+    count = [0]
+
+    def pd_at(p: PositionData) -> float:
+        return float(model.detection_reward([p], occ)[0])
+
+    def rec(
+        pos: tuple[float, float], path: list[PositionData], depth: int, first: int, g: float, h_prev: float
+    ) -> None:
+        if depth == horizon:
+            best[first] = max(best[first], g)
+            return
+        if depth == 0:
+            cands = [a for a in range(len(actions)) if mask[a]]
+        else:
+            cands = [a for a, (dx, dy) in enumerate(actions) if move_admissible(grid, occ, *pos, dx, dy)]
+        if not cands:
+            cands = [HOVER_INDEX]
+        for a in cands:
+            dx, dy = (0.0, 0.0) if a == HOVER_INDEX else actions[a]
+            nxt = (pos[0] + dx, pos[1] + dy)
+            p = model.position(*nxt)
+            new_path = [*path, p]
+            h = model.predicted_entropy(logodds, new_path)
+            count[0] += 1
+            r = float(model.reward(h, h_prev, pd_at(p)))
+            rec(nxt, new_path, depth + 1, a if depth == 0 else first, g + gamma**depth * r, h)
+
+    rec(position_m, [], 0, -1, 0.0, h0)
+    return _finish(best, count[0], 0)
+
+
+class Lookahead(Policy):
+    """Receding-horizon look-ahead (Algorithm 1 without the epsilon draw, which the agent makes)."""
+
+    name = "lookahead"
+
+    def __init__(
+        self,
+        model: RewardModel,
+        hover: bool = False,
+        horizon: int = 4,
+        gamma: float = 0.89,
+        truncate_horizon: bool = False,
+        engine: str = "levels",
+        prune: bool = True,
+    ) -> None:
+        super().__init__(model, hover)
+        if horizon < 1:
+            raise ValueError(f"horizon must be >= 1, got {horizon}")
+        self.horizon = horizon
+        self.gamma = gamma
+        self.truncate_horizon = truncate_horizon
+        self.engine = engine
+        self.prune = prune
+
+    def horizon_at(self, step: int, steps: int) -> int:
+        return max(1, min(self.horizon, steps - step)) if self.truncate_horizon else self.horizon
+
+    def choose(self, inp: PolicyInput) -> Choice:
+        if not inp.mask.any():
+            return hover_choice()
+        T = self.horizon_at(inp.step, inp.steps)
+        lo = inp.belief.logodds
+        if self.engine == "brute":
+            res = brute_force(self.model, lo, inp.position_m, inp.mask, T, self.gamma, self.hover)
+        else:
+            res = search(self.model, lo, inp.position_m, inp.mask, T, self.gamma, self.hover, self.prune)
+        return Choice(res.action, res.q, res.n_evaluated)

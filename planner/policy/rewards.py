@@ -1,0 +1,242 @@
+"""Rewards of MODEL.md D: map entropy (nats), predicted belief (option A / B), detection reward P_D.
+
+Option A (default, D.2): per position p and footprint cell i, the expected per-scan LLR under each
+hypothesis, summed over the beams the update uses (``Footprint.snr_update``, so the ``beams`` option is
+respected)::
+
+    exact:  mu1 = sum_b 0.5 (2x - ln(1+2x) + Np x^2)            >= 0
+            mu0 = -sum_b 0.5 (ln(1+2x) + (1 + Np x^2)/(1+2x) - 1) <= 0
+    paper:  mu1 = sum_b (2x + Np x^2),  mu0 = sum_b (2x - Np x^2)/(1+2x)   (``paper_form``)
+
+After a virtual path with visit multiset S: M1 = sum mu1, M0 = sum mu0 and
+``Hbar_i = b_i e(clip(l_i + M1_i)) + (1 - b_i) e(clip(l_i + M0_i))`` with ``e(l) = h(sig(l))``.
+A cell is *strong* for p when one visit saturates it whatever else is visited (mu1 >= 2L and
+mu0 <= -2L, exact form only, where every increment of M1 is >= 0 and of M0 is <= 0); its predicted
+entropy after a visit to p is then exactly ``hsat_i = b_i e(L) + (1 - b_i) e(L)``.
+
+Option B (D.2): synthesise e_bar = E_n (1 + X), X_bs = sum_{l in I(s)} q_l x_l(b) with q the
+node's predicted belief (mean ``b`` or MAP ``1{b > 0.5}``), then apply the real update B.2 along the
+path (so it depends on the order of the path). The occlusion option is ignored by option B.
+
+Detection reward (D.1, C.5): ``P_D(lambda(p))`` at P_FA* with LOS tested on the MAP map; with no
+target hypothesis every position gets P_D(0) = P_FA (a constant, so it does not steer).
+
+Q values are compared with an absolute tolerance ``Q_TOL``: the first action in the lexicographic
+order +x, -x, +y, -y (, hover) whose Q is within ``Q_TOL`` of the maximum wins. Every search (the
+optimised one, the brute-force reference and greedy) uses the same rule, so float round-off from
+different summation orders (about 1e-13 here) cannot change the chosen action.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.math.detector import LinkBudget, detection_probability, threshold
+from planner.math.entropy import entropy_of_logodds, sigmoid
+from planner.math.grid import Grid
+from planner.math.los import los_clear, visible_cells
+from planner.math.radar import Pose, RadarConfig, footprint
+from planner.policy.config import RewardConfig
+
+#: Absolute tolerance for Q-value ties (see the module docstring).
+Q_TOL = 1e-9
+
+
+def expected_llr(x: np.ndarray, n_pulses: int, paper_form: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(mu1, mu0) per cell from ``x[b, k]`` (beams the update does not use are 0), summed over beams."""
+    x = np.asarray(x, dtype=float)
+    if paper_form:
+        mu1 = (2.0 * x + n_pulses * x**2).sum(axis=0)
+        mu0 = ((2.0 * x - n_pulses * x**2) / (1.0 + 2.0 * x)).sum(axis=0)
+        return mu1, mu0
+    l1p = np.log1p(2.0 * x)
+    mu1 = 0.5 * (2.0 * x - l1p + n_pulses * x**2).sum(axis=0)
+    mu0 = -0.5 * (l1p + (1.0 + n_pulses * x**2) / (1.0 + 2.0 * x) - 1.0).sum(axis=0)
+    # exact signs (round-off can give -1e-20 for tiny x); keeps clip(sum) == sequential clipping
+    return np.maximum(mu1, 0.0), np.minimum(mu0, 0.0)
+
+
+def hbar(l: np.ndarray, b: np.ndarray, m1: np.ndarray, m0: np.ndarray, clamp: float) -> np.ndarray:
+    """Expected posterior entropy per cell under option A (D.2)."""
+    return b * entropy_of_logodds(np.clip(l + m1, -clamp, clamp)) + (1.0 - b) * entropy_of_logodds(
+        np.clip(l + m0, -clamp, clamp)
+    )
+
+
+def choose_first_within(q: Sequence[float] | np.ndarray, tol: float = Q_TOL) -> int:
+    """Index of the first finite entry within ``tol`` of the maximum (lexicographic tie-break)."""
+    arr = np.asarray(q, dtype=float)
+    finite = np.isfinite(arr)
+    if not finite.any():
+        raise ValueError("no finite Q value to choose from")
+    best = arr[finite].max()
+    return int(np.flatnonzero(finite & (arr >= best - tol))[0])
+
+
+@dataclass(frozen=True)
+class PositionData:
+    """Geometry-only quantities of one UAV position (cached for the episode, MODEL.md E.5 item 2)."""
+
+    x_m: float
+    y_m: float
+    cells: np.ndarray  # flat grid indices of the footprint
+    mu1: np.ndarray
+    mu0: np.ndarray
+    strong: np.ndarray  # bool: one visit saturates the cell (exact form only)
+    bins: np.ndarray
+    snr: np.ndarray  # (N_rot, N_fp) physical x (forward model, option B)
+    snr_update: np.ndarray  # (N_rot, N_fp) x of the beams the update uses
+    pd_clear: float  # P_D with a clear LOS to the target hypothesis
+
+    parts: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # split_parts of the mu above
+
+
+def split_parts(
+    cells: np.ndarray, mu1: np.ndarray, mu0: np.ndarray, strong: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(strong cells, weak cells, weak mu1, weak mu0)."""
+    weak = ~strong
+    return cells[strong], cells[weak], mu1[weak], mu0[weak]
+
+
+class RewardModel:
+    """Per-mission reward model with its per-position caches; never sees the true world."""
+
+    def __init__(
+        self,
+        grid: Grid,
+        radar: RadarConfig,
+        *,
+        clamp: float,
+        paper_form: bool,
+        reward: RewardConfig,
+        link: LinkBudget,
+        pfa: float,
+        target_m: tuple[float, float] | None,
+        predicted: str = "A",
+        plugin: str = "mean",
+    ) -> None:
+        self.grid = grid
+        self.radar = radar
+        self.clamp = float(clamp)
+        self.paper_form = paper_form
+        self.reward_cfg = reward
+        self.link = link
+        self.pfa = pfa
+        self.target_m = target_m
+        self.predicted = predicted
+        self.plugin = plugin
+        self.h_ref = grid.n_cells * math.log(2.0)
+        self.xi = float(threshold(pfa, link.n_samples))
+        self.pd_blocked = float(detection_probability(0.0, self.xi, link.n_samples))
+        self.e_clamp = float(entropy_of_logodds(self.clamp))
+        self._onehot = np.eye(radar.n_bins)
+        self._cache: dict[tuple[float, float], PositionData] = {}
+
+    # --- per-position cache ---------------------------------------------------------------
+    def position(self, x_m: float, y_m: float) -> PositionData:
+        key = (round(x_m, 6), round(y_m, 6))
+        pd = self._cache.get(key)
+        if pd is None:
+            pd = self._compute_position(x_m, y_m)
+            self._cache[key] = pd
+        return pd
+
+    def _compute_position(self, x_m: float, y_m: float) -> PositionData:
+        fp = footprint(self.radar, self.grid, Pose(x_m, y_m, 0.0))
+        mu1, mu0 = expected_llr(fp.snr_update, self.radar.n_pulses, self.paper_form)
+        if self.paper_form:
+            strong = np.zeros(mu1.shape, dtype=bool)
+        else:
+            strong = (mu1 >= 2.0 * self.clamp) & (mu0 <= -2.0 * self.clamp)
+        if self.target_m is None:
+            pd_clear = self.pd_blocked
+        else:
+            d = math.hypot(self.target_m[0] - x_m, self.target_m[1] - y_m)
+            lam = float(self.link.noncentrality(d, True))
+            pd_clear = float(detection_probability(lam, self.xi, self.link.n_samples))
+        parts = split_parts(fp.cells, mu1, mu0, strong)
+        return PositionData(
+            x_m, y_m, fp.cells, mu1, mu0, strong, fp.bins, fp.snr, fp.snr_update, pd_clear, parts
+        )
+
+    def visible_mu(self, p: PositionData, occupied: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(mu1, mu0, strong) with the occlusion option applied on the MAP map (identity otherwise)."""
+        if not self.radar.occlusion:
+            return p.mu1, p.mu0, p.strong
+        vis = visible_cells(self.grid, occupied, (p.x_m, p.y_m), p.cells)
+        return np.where(vis, p.mu1, 0.0), np.where(vis, p.mu0, 0.0), p.strong & vis
+
+    # --- detection reward ------------------------------------------------------------------
+    def detection_reward(self, positions: Sequence[PositionData], occupied: np.ndarray) -> np.ndarray:
+        """P_D at each position with LOS on ``occupied`` (the MAP map when planning)."""
+        if self.target_m is None or not positions:
+            return np.full(len(positions), self.pd_blocked)
+        origins = np.array([[p.x_m, p.y_m] for p in positions])
+        clear = los_clear(self.grid, occupied, origins, self.target_m)
+        return np.where(clear, [p.pd_clear for p in positions], self.pd_blocked)
+
+    # --- reward combination (D.3) ----------------------------------------------------------
+    def r_map(self, h: np.ndarray | float, h_prev: np.ndarray | float) -> np.ndarray:
+        h = np.asarray(h, dtype=float)
+        mode = self.reward_cfg.mode
+        if mode == "scaled":
+            return self.h_ref / h
+        if mode == "paper_raw":
+            return 1.0 / h
+        if mode == "linear":
+            return 1.0 - h / self.h_ref
+        return (np.asarray(h_prev, dtype=float) - h) / self.h_ref
+
+    def reward(self, h: np.ndarray | float, h_prev: np.ndarray | float, pd: np.ndarray | float) -> np.ndarray:
+        """r = w_map r_map + w_d P_D."""
+        return self.reward_cfg.w_map * self.r_map(h, h_prev) + self.reward_cfg.w_d * np.asarray(pd)
+
+    @property
+    def monotone_map_reward(self) -> bool:
+        """r_map decreases with H (every mode except ``gain``): the branch-and-bound bound applies."""
+        return self.reward_cfg.mode != "gain"
+
+    # --- dense reference computations (brute force, greedy) --------------------------------
+    def entropy(self, logodds: np.ndarray) -> float:
+        """H(b) = sum of h(b_i) computed from log-odds, the same function the searches use."""
+        return float(entropy_of_logodds(logodds).sum())
+
+    def predicted_entropy(self, logodds: np.ndarray, path: Sequence[PositionData]) -> float:
+        """H_{k+j|k} after visiting ``path`` (option A: order-free; option B: sequential)."""
+        l = np.asarray(logodds, dtype=float).ravel()
+        if self.predicted == "B":
+            return float(entropy_of_logodds(self.plugin_path(l, path)).sum())
+        occ = (l > 0.0).reshape(self.grid.shape)
+        m1 = np.zeros_like(l)
+        m0 = np.zeros_like(l)
+        for p in path:
+            mu1, mu0, _ = self.visible_mu(p, occ)
+            m1[p.cells] += mu1
+            m0[p.cells] += mu0
+        return float(hbar(l, sigmoid(l), m1, m0, self.clamp).sum())
+
+    def plugin_path(self, logodds_flat: np.ndarray, path: Sequence[PositionData]) -> np.ndarray:
+        """Option B: the belief after plug-in updates along ``path`` (sequential, clipped)."""
+        l = np.array(logodds_flat, dtype=float)
+        for p in path:
+            lp = l[p.cells][None, :]
+            l[p.cells] = np.clip(lp + self.plugin_llr(p, lp), -self.clamp, self.clamp)[0]
+        return l
+
+    def plugin_llr(self, p: PositionData, l_cells: np.ndarray) -> np.ndarray:
+        """LLR of the plug-in expected scan at ``p`` for a batch of beliefs ``l_cells`` (n, N_fp)."""
+        q = sigmoid(l_cells) if self.plugin == "mean" else (l_cells > 0.0).astype(float)
+        x_bs = (q[:, None, :] * p.snr[None, :, :]) @ self._onehot[p.bins]  # (n, N_rot, N_bins)
+        z = 1.0 + x_bs[:, :, p.bins]  # (n, N_rot, N_fp): bin s_i of every beam
+        x = p.snr_update[None]
+        np_ = self.radar.n_pulses
+        r0 = (z - 1.0) ** 2 * np_
+        r1 = (z - 1.0 - x) ** 2 * np_ / (1.0 + 2.0 * x)
+        per_beam = r0 - r1 if self.paper_form else 0.5 * (r0 - r1) - 0.5 * np.log1p(2.0 * x)
+        out: np.ndarray = per_beam.sum(axis=1)
+        return out

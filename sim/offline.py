@@ -1,0 +1,217 @@
+"""Offline mission simulator (MODEL.md E.4): the planner's ``Agent`` against the true world, no I/O.
+
+Step k (k = 0 .. T_M - 1): proximity verdict at the current point (``WorldSensors.proximity``),
+``decide``, ``apply``, then at the point reached by move k the scan
+``WorldSensors.scan(Pose(x, y), step_rng(seed, STREAM_RADAR, k))`` and the detector statistic
+``WorldSensors.detection(x, y, step_rng(seed, STREAM_DETECTOR, k))``. With ``initial_scan`` the scan at
+the start point is step -1 of the radar plugin: ``step_rng(seed, STREAM + INITIAL_STREAM_OFFSET, 0)``.
+The live radar plugin draws the same streams, so a live flight reproduces these episodes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planner.agent import Agent, epsilon
+from planner.math.detector import detection_probability, threshold
+from planner.math.moves import move_admissible
+from planner.math.occupancy import OccupancyGrid
+from planner.math.radar import Pose, RadarConfig
+from planner.mission import Mission, load_mission, resolve_trajectory
+from planner.policy.config import POLICY_NAMES, PolicyConfig
+from planner.validation import ConfigError
+from sim.mapping import MapMetrics
+from sim.sensors import STREAM_DETECTOR, STREAM_RADAR, WorldSensors, step_rng
+from sim.world import World, load_world
+
+#: Same value as ``sim.radar_plugin.INITIAL_STREAM_OFFSET`` (checked by a test): step -1 streams.
+INITIAL_STREAM_OFFSET = 1000
+
+__all__ = ["EpisodeResult", "epsilon", "load_sim_mission", "policy_config", "run_episode"]
+
+
+@dataclass
+class EpisodeResult:
+    """One simulated mission: per-step records (agent record + truth), final belief and metrics."""
+
+    mission: str
+    policy: str
+    seed: int
+    start_m: tuple[float, float]
+    records: list[dict[str, Any]]  # the initial scan (step -1) first, if any
+    belief: OccupancyGrid
+    truth: np.ndarray
+    target_m: tuple[float, float] | None
+    gamma: float
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def steps(self) -> list[dict[str, Any]]:
+        return [r for r in self.records if r["step"] >= 0]
+
+    @property
+    def positions_m(self) -> list[tuple[float, float]]:
+        return [tuple(r["position_m"]) for r in self.steps]  # type: ignore[misc]
+
+    def summary(self) -> dict[str, Any]:
+        return {"mission": self.mission, "policy": self.policy, "seed": self.seed, **self.metrics}
+
+
+def policy_config(
+    mission: Mission, spec: str | PolicyConfig | None, base_dir: Path | str = "."
+) -> PolicyConfig:
+    """The mission's policy, or ``spec``: a name (same parameters), ``fixed:T1`` or a config."""
+    if spec is None:
+        return mission.policy
+    if isinstance(spec, PolicyConfig):
+        return spec
+    name, _, arg = spec.partition(":")
+    if name not in POLICY_NAMES:
+        raise ConfigError(
+            f"policy = {spec!r}: not one of {list(POLICY_NAMES)} (fixed takes fixed:TRAJECTORY)"
+        )
+    update: dict[str, Any] = {"name": name}
+    if name == "fixed":
+        traj = arg or mission.policy.trajectory
+        if not traj:
+            raise ConfigError(f"policy = {spec!r}: fixed needs a trajectory, e.g. fixed:T1")
+        update["trajectory"] = resolve_trajectory(traj, Path(base_dir))
+    elif arg:
+        raise ConfigError(f"policy = {spec!r}: only fixed takes an argument")
+    return mission.policy.model_copy(update=update)
+
+
+_SENSORS: OrderedDict[tuple[str, str], WorldSensors] = OrderedDict()
+
+
+def _sensors(world: World, radar: RadarConfig) -> WorldSensors:
+    """WorldSensors (with their footprint cache) shared by the episodes of one process."""
+    key = (world.model_dump_json(), radar.model_dump_json())
+    s = _SENSORS.get(key)
+    if s is None:
+        s = WorldSensors(world, radar)
+        _SENSORS[key] = s
+        while len(_SENSORS) > 8:
+            _SENSORS.popitem(last=False)
+    return s
+
+
+def check_world(mission: Mission, world: World, source: str = "mission") -> None:
+    """The world must have the mission's grid and leave the start free."""
+    if world.grid != mission.grid:
+        raise ConfigError(
+            f"{source}: area = {mission.area.model_dump()} does not match the world's area "
+            f"{world.area.model_dump()}"
+        )
+    if world.is_blocked(*mission.start_m):
+        raise ConfigError(f"{source}: start_m = {list(mission.start_m)} is inside an object of the world")
+
+
+def load_sim_mission(path: Path | str) -> tuple[Mission, World]:
+    """Mission and its world (``world:`` key), checked against each other."""
+    mission = load_mission(path)
+    if mission.world is None:
+        raise ConfigError(f"{path}: world = None: a simulation needs a world file")
+    world = load_world(mission.world)
+    check_world(mission, world, str(path))
+    return mission, world
+
+
+def run_episode(
+    mission: Mission,
+    world: World,
+    seed: int,
+    policy_override: str | PolicyConfig | None = None,
+) -> EpisodeResult:
+    """Fly ``mission`` in ``world`` with ``seed`` (and optionally another policy)."""
+    check_world(mission, world, mission.name)
+    cfg = policy_config(mission, policy_override)
+    if cfg != mission.policy:
+        mission = mission.model_copy(update={"policy": cfg})
+    sensors = _sensors(world, mission.radar)
+    truth = sensors.truth
+    lb = world.link_budget
+    xi = float(threshold(mission.detector.pfa_target, lb.n_samples))
+    agent = Agent(mission, seed)
+    grid = mission.grid
+    records: list[dict[str, Any]] = []
+
+    def measure(radar_rng: np.random.Generator, det_rng: np.random.Generator) -> tuple[Any, Any]:
+        x, y = agent.position_m
+        return sensors.scan(Pose(x, y), radar_rng), sensors.detection(x, y, det_rng)
+
+    def truth_fields(det: Any) -> dict[str, Any]:
+        return {
+            "true_pd": float(detection_probability(det.noncentrality, xi, det.n_samples)),
+            "true_los": bool(det.los),
+            "noncentrality": float(det.noncentrality),
+        }
+
+    if agent.awaiting_initial_scan:
+        scan, det = measure(
+            step_rng(seed, STREAM_RADAR + INITIAL_STREAM_OFFSET, 0),
+            step_rng(seed, STREAM_DETECTOR + INITIAL_STREAM_OFFSET, 0),
+        )
+        rec = agent.observe_initial(scan, det.statistic)
+        records.append({**rec.as_dict(), **truth_fields(det), "collision": False})
+    for k in range(mission.steps):
+        x, y = agent.position_m
+        decision = agent.decide(sensors.proximity(x, y, mission.policy.hover))
+        agent.apply(decision)
+        nx, ny = agent.position_m
+        moved = (nx, ny) != (x, y)
+        collision = moved and not move_admissible(grid, truth, x, y, nx - x, ny - y)
+        collision = collision or world.is_blocked(nx, ny)
+        scan, det = measure(step_rng(seed, STREAM_RADAR, k), step_rng(seed, STREAM_DETECTOR, k))
+        rec = agent.observe(scan, det.statistic)
+        records.append({**rec.as_dict(), **truth_fields(det), "collision": bool(collision)})
+    result = EpisodeResult(
+        mission=mission.name,
+        policy=cfg.name if cfg.name != "fixed" else f"fixed:{Path(cfg.trajectory or '').stem}",
+        seed=int(seed),
+        start_m=mission.start_m,
+        records=records,
+        belief=agent.belief,
+        truth=truth,
+        target_m=None if world.target is None else (world.target.x_m, world.target.y_m),
+        gamma=cfg.gamma,
+    )
+    result.metrics = episode_metrics(result, agent)
+    return result
+
+
+def episode_metrics(result: EpisodeResult, agent: Agent) -> dict[str, Any]:
+    steps = result.steps
+    w = agent.mission.policy.reward
+    m = MapMetrics.of(result.belief, result.truth)
+    pts = [result.start_m, *result.positions_m]
+    path = sum(math.dist(a, b) for a, b in zip(pts[:-1], pts[1:], strict=True))
+    joint = [w.w_map * r["reward_map"] + w.w_d * r["true_pd"] for r in steps]
+    disc = sum(result.gamma**k * v for k, v in enumerate(joint))
+    times = [r["decision_time_s"] for r in steps]
+    return {
+        "steps": len(steps),
+        "final_position_m": list(pts[-1]),
+        "final_entropy_nats": m.entropy_nats,
+        "error_rate_observed": m.error_rate_observed,
+        "error_rate_all": m.error_rate_all,
+        "n_observed": m.n_observed,
+        "n_cells": int(result.truth.size),
+        "final_pd": steps[-1]["true_pd"] if steps else float("nan"),
+        "mean_pd": float(np.mean([r["true_pd"] for r in steps])) if steps else float("nan"),
+        "final_planned_pd": steps[-1]["planned_pd"] if steps else float("nan"),
+        "detection_rate": float(np.mean([bool(r["detected"]) for r in steps])) if steps else float("nan"),
+        "collisions": int(sum(r["collision"] for r in steps)),
+        "path_length_m": path,
+        "explored_moves": int(sum(r["explored"] for r in steps)),
+        "mean_decision_time_s": float(np.mean(times)) if times else 0.0,
+        "max_decision_time_s": float(np.max(times)) if times else 0.0,
+        "discounted_reward": float(disc),
+        "mean_reward": float(np.mean(joint)) if joint else float("nan"),
+    }
