@@ -196,3 +196,62 @@ def test_preflight_auto_disarm_and_forced_disarm_in_air() -> None:
     assert f.in_air
     assert f.disarm(force=True) == MavResult.ACCEPTED
     assert not f.in_air and f.pos[2] == 0.0
+
+
+def _airborne(alt_m: float = 2.0) -> tuple[Flight, list[tuple[int, str]], float]:
+    f, texts = _flight()
+    f.arm()
+    f.takeoff(alt_m)
+    t = _run(f, 5.0, 0.0)
+    assert f.mode_name == "AUTO.LOITER" and f.settled
+    return f, texts, t
+
+
+def test_reposition_then_rtl_climbs_returns_lands_and_disarms() -> None:
+    f, _, t = _airborne()
+    assert f.reposition(3.0, -2.0, -2.5, math.pi / 2) == MavResult.ACCEPTED
+    t = _run(f, 6.0, t)
+    assert f.pos == (3.0, -2.0, -2.5) and abs(f.yaw - math.pi / 2) < 1e-9
+    assert f.return_to_launch() == MavResult.ACCEPTED and f.mode_name == "AUTO.RTL"
+    peak = 0.0
+    for _ in range(40):
+        t = _run(f, 0.5, t)
+        peak = max(peak, f.altitude_m)
+    assert abs(peak - f.params.value("RTL_RETURN_ALT")) < 0.05
+    assert not f.armed and f.pos == (0.0, 0.0, 0.0) and f.mode_name == "AUTO.RTL"
+
+
+def test_velocity_setpoints_and_yaw_rate() -> None:
+    f, _, t = _airborne()
+    sp = OffboardSetpoint(vn=1.0, ve=0.0, vd=0.0, yaw_rate=0.5)
+    t = _run(f, 0.5, t, sp)
+    assert f.set_mode(px4_modes.mode_by_name("OFFBOARD"), t) == MavResult.ACCEPTED
+    t = _run(f, 3.0, t, sp)
+    assert abs(f.vel[0] - 1.0) < 1e-9 and abs(f.yaw_rate - 0.5) < 1e-9 and not f.settled
+    n0 = f.pos[0]
+    _run(f, 1.0, t, sp)
+    assert abs(f.pos[0] - n0 - 1.0) < 1e-6
+
+
+def test_fault_switches_reboot_and_external_mode() -> None:
+    f, texts = _flight()
+    f.refuse_arm = True
+    assert f.arm() == MavResult.TEMPORARILY_REJECTED and not f.armed and "Arming denied" in texts[-1][1]
+    f.refuse_arm = False
+    f.arm()
+    f.takeoff(None)
+    t = _run(f, 5.0, 0.0)
+    sp = OffboardSetpoint(north=0.0, east=0.0, down=-2.5, yaw=0.0)
+    t = _run(f, 0.5, t, sp)
+    f.refuse_offboard = True
+    assert f.set_mode(px4_modes.mode_by_name("OFFBOARD"), t) == MavResult.TEMPORARILY_REJECTED
+    f.refuse_offboard = False
+    assert f.set_mode(px4_modes.mode_by_name("OFFBOARD"), t) == MavResult.ACCEPTED
+    f.set_mode_external("POSCTL")  # pilot takeover
+    assert f.mode_name == "POSCTL"
+    t = _run(f, 2.0, t)
+    assert f.mode_name == "POSCTL" and f.settled  # hovers, no offboard-loss failsafe outside OFFBOARD
+    assert f.set_mode(px4_modes.mode_by_name("AUTO.MISSION"), t) == MavResult.DENIED
+    f.reboot()
+    assert not f.armed and not f.in_air and f.mode_name == "AUTO.LOITER" and f.pos[2] == 0.0
+    assert f.offboard.setpoint is None
