@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from planner.validation import ConfigError
 
 #: Sub-command modules under ``planner.cli`` (each defines ``register(subparsers)``).
-COMMANDS = ["map", "roc", "radar", "sim", "run", "replay"]
+COMMANDS = ["map", "roc", "radar", "sim", "run", "replay", "simulate", "evaluate"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -116,3 +116,28 @@ def plot_curves(
     a2.grid(True, alpha=0.3)
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_episode_curves(
+    path: Path,
+    steps: Sequence[int],
+    entropy_nats: Sequence[float],
+    pd_true: Sequence[float],
+    pd_planned: Sequence[float],
+    title: str,
+) -> None:
+    """One simulated episode: realised map entropy, and P_D with true LOS and as planned (MAP LOS)."""
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 5.5), sharex=True, constrained_layout=True)
+    a1.plot(steps, entropy_nats, "o-", color="tab:blue")
+    a1.set_ylabel("map entropy H [nats]")
+    a1.set_title(title)
+    a1.grid(True, alpha=0.3)
+    a2.plot(steps, pd_true, "s-", color="tab:red", label="P_D, true LOS")
+    a2.plot(steps, pd_planned, "x--", color="tab:gray", label="P_D, planned (MAP-map LOS)")
+    a2.set_ylabel("detection probability")
+    a2.set_xlabel("step k (-1: initial scan)")
+    a2.set_ylim(-0.02, 1.02)
+    a2.grid(True, alpha=0.3)
+    a2.legend(fontsize=8)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -1,0 +1,73 @@
+"""``radarnav evaluate``: Monte-Carlo comparison of policies over missions and seeds.
+
+Runs every mission x policy x seed episode offline on all cores (processes) with a progress bar and
+writes ``results.json`` (per-episode summaries and the aggregate) and ``results.md`` (mean ± std and
+95 % CI per mission x policy of final entropy, map error rates, final and mean P_D, detector decision
+rate, collisions, path length, decision time and the discounted joint reward).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+from planner.cli.common import positive_int, write_json
+from planner.validation import ConfigError
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from sim.evaluation import aggregate, check_jobs, jobs_for, markdown, run_jobs
+
+    policies = [p.strip() for p in args.policies.split(",") if p.strip()]
+    if not policies:
+        raise ConfigError(f"--policies = {args.policies!r}: no policy given")
+    missions = [str(m) for m in args.missions]
+    check_jobs(missions, policies)
+    jobs = jobs_for(missions, policies, range(args.seed0, args.seed0 + args.seeds))
+    workers = args.jobs or os.cpu_count() or 1
+    t0 = time.perf_counter()
+    with tqdm(total=len(jobs), desc="episodes", unit="ep", disable=args.quiet) as bar:
+        rows = run_jobs(jobs, workers, bar.update)
+    elapsed = time.perf_counter() - t0
+    table = aggregate(rows)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(
+        out / "results.json",
+        {
+            "missions": missions,
+            "policies": policies,
+            "seeds": list(range(args.seed0, args.seed0 + args.seeds)),
+            "workers": workers,
+            "elapsed_s": elapsed,
+            "episodes_per_minute": 60.0 * len(jobs) / elapsed if elapsed > 0 else None,
+            "aggregate": table,
+            "episodes": rows,
+        },
+    )
+    (out / "results.md").write_text(markdown(table))
+    print(
+        f"evaluate: {len(jobs)} episodes ({len(missions)} missions x {len(policies)} policies x "
+        f"{args.seeds} seeds) in {elapsed:.1f} s on {workers} processes -> {out}"
+    )
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("evaluate", help="Monte-Carlo comparison of policies (offline, all cores)")
+    p.add_argument("missions", nargs="+", type=Path, help="mission YAML files")
+    p.add_argument(
+        "--policies",
+        default="lookahead,greedy,sweep,random,frontier",
+        help="comma-separated: lookahead, greedy, sweep, random, frontier, fixed:T1 ...",
+    )
+    p.add_argument("--seeds", type=positive_int, default=50, help="number of seeds per mission x policy")
+    p.add_argument("--seed0", type=int, default=0, help="first seed")
+    p.add_argument("--jobs", type=positive_int, default=None, help="worker processes (default: all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--out", type=Path, required=True)
+    p.set_defaults(func=cmd_evaluate)
