@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 from planner.validation import ConfigError
@@ -24,11 +25,21 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
+@dataclass(frozen=True)
+class SimHandle:
+    """A running ``radarnav sim`` child: where the daemon listens, the Zenoh router, the sim's input port."""
+
+    mavlink: str  # the daemon's endpoint (udpin:127.0.0.1:PORT): the sim sends its telemetry there
+    zenoh: str  # the sim's Zenoh router endpoint
+    listen_port: int  # the sim's MAVLink input port
+    proc: subprocess.Popen[bytes]
+
+
 @contextlib.contextmanager
 def bundled_sim(
     mission: Path, world: Path, seed: int, speedup: float, log_path: Path, extra: list[str] | None = None
-) -> Iterator[tuple[str, str, subprocess.Popen[bytes]]]:
-    """Start ``radarnav sim`` for ``mission``; yields (daemon mavlink endpoint, zenoh endpoint, process)."""
+) -> Iterator[SimHandle]:
+    """Start ``radarnav sim`` for ``mission`` on free loopback ports and wait until it is ready."""
     from planner.protocol.zenoh_config import free_tcp_port
 
     udp_out, udp_in, tcp = free_udp_port(), free_udp_port(), free_tcp_port()
@@ -48,7 +59,7 @@ def bundled_sim(
             if time.monotonic() > deadline:
                 raise ConfigError(f"the simulated vehicle did not start within 30 s; see {log_path}")
             time.sleep(0.05)
-        yield f"udpin:127.0.0.1:{udp_out}", zenoh_ep, proc
+        yield SimHandle(f"udpin:127.0.0.1:{udp_out}", zenoh_ep, udp_in, proc)
     finally:
         if proc.poll() is None:
             proc.terminate()
@@ -69,14 +80,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
         raise ConfigError(f"mission {args.mission}: no world file (set `world:` or give --world)")
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    with bundled_sim(args.mission, Path(world), args.seed, args.speedup, out / "sim.log") as (
-        mav,
-        zep,
-        _proc,
-    ):
+    with bundled_sim(args.mission, Path(world), args.seed, args.speedup, out / "sim.log") as sim:
         run_args = argparse.Namespace(
-            mission=args.mission, mavlink=mav, target_system=1, signing_key=None, seed=args.seed, out=out,
-            zenoh_connect=[zep], zenoh_listen=[], zenoh_mode="client", zenoh_config=None,
+            mission=args.mission, mavlink=sim.mavlink, target_system=1, signing_key=None, seed=args.seed,
+            out=out, zenoh_connect=[sim.zenoh], zenoh_listen=[], zenoh_mode="client", zenoh_config=None,
         )  # fmt: skip
         return asyncio.run(run_daemon(run_args))
 

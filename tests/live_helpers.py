@@ -1,0 +1,55 @@
+"""Helpers for the live tests: the bundled sim as a child process, the daemon as a child process."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+from planner.mission import Mission, load_mission
+from sim.offline import run_episode
+from sim.world import load_world
+
+ROOT = Path(__file__).resolve().parent.parent
+DEFAULT = ROOT / "missions" / "default.yaml"
+
+
+def radarnav(*args: str) -> list[str]:
+    return [sys.executable, "-m", "planner.cli", *args]
+
+
+def start_daemon(
+    mission: Path, mavlink: str, zenoh: str, out: Path, seed: int, *extra: str
+) -> subprocess.Popen[bytes]:
+    log = (out.parent / f"{out.name}.daemon.log").open("ab")
+    return subprocess.Popen(
+        radarnav("run", str(mission), "--mavlink", mavlink, "--zenoh-connect", zenoh, "--seed", str(seed),
+                 "--out", str(out), *extra),
+        stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+    )  # fmt: skip
+
+
+def steps(out: Path) -> list[dict[str, Any]]:
+    path = out / "steps.jsonl"
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def offline(mission_path: Path, seed: int) -> tuple[Mission, list[Any]]:
+    mission = load_mission(mission_path)
+    assert mission.world_path is not None
+    result = run_episode(mission, load_world(mission.world_path), seed)
+    return mission, list(result.steps)
+
+
+def assert_live_equals_offline(live: list[dict[str, Any]], offline_steps: list[Any]) -> None:
+    """Step for step: same positions, actions, chosen Q, realised entropy, detector statistics."""
+    assert len(live) == len(offline_steps)
+    for a, b in zip(live, offline_steps, strict=True):
+        b = b if isinstance(b, dict) else b.as_dict()
+        for key in ("step", "position_m", "action", "explored", "q", "entropy_nats", "n_observed",
+                    "planned_pd", "detector_statistic", "detected"):  # fmt: skip
+            assert a[key] == (list(b[key]) if isinstance(b[key], tuple) else b[key]), (key, a, b)
