@@ -11,9 +11,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 import yaml
-import zenoh
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
