@@ -295,7 +295,7 @@ class MissionDaemon:
             except ScanError as exc:  # e.g. a pose outside the area: the belief is unchanged
                 raise MissionAborted(f"step {self.agent.step}: scan unusable: {exc}") from exc
             self.proximity = np.asarray(msg.proximity_free, dtype=bool)
-            self._append_step(record.as_dict())
+            self._append_step({**record.as_dict(), "wall_time_s": time.time()})
             self._checkpoint()
             self.radar.publish_state(
                 {
