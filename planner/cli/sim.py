@@ -25,7 +25,8 @@ async def run_sim(args: argparse.Namespace) -> int:
     from planner.protocol.frames import MissionFrame
     from planner.protocol.zenoh_config import open_session
     from planner.service.signing import KeyFileError, load_signing_key
-    from sim.radar_plugin import RadarPlugin, attach_to_vehicle
+    from sim.faults import FaultSwitches, FaultyRadarPlugin
+    from sim.radar_plugin import attach_to_vehicle
     from sim.vehicle.config import VehicleConfig, parse_udp_address
     from sim.vehicle.vehicle import Vehicle
     from sim.world import load_world
@@ -67,9 +68,10 @@ async def run_sim(args: argparse.Namespace) -> int:
 
     session = open_session(zenoh_config_from_args(args))
     vehicle = Vehicle(config, is_blocked=is_blocked)
-    plugin = RadarPlugin(
+    plugin = FaultyRadarPlugin(
         session, vehicle_id=vehicle_id, world=world, radar=radar, seed=args.seed, frame=frame, start_xy=start
     )
+    faults = None if args.no_faults else FaultSwitches(session, vehicle, plugin, vehicle_id)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -78,6 +80,8 @@ async def run_sim(args: argparse.Namespace) -> int:
         await vehicle.start()
         await plugin.start()
         attach_to_vehicle(plugin, vehicle)
+        if faults is not None:
+            await faults.start()
         print(
             f"sim: vehicle {vehicle_id} (sysid {args.sysid}) ready: world {world.name}, array {radar.array}, "
             f"seed {args.seed}, speedup {args.speedup}, mavlink out {out_host}:{out_port} in {in_port}",
@@ -85,6 +89,8 @@ async def run_sim(args: argparse.Namespace) -> int:
         )
         await stop.wait()
     finally:
+        if faults is not None:
+            await faults.close()
         await plugin.close()
         await vehicle.stop()
         session.close()
@@ -113,5 +119,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="measurement streams (same as the mission seed)")
     p.add_argument("--speedup", type=float, default=1.0, help="sim clock / wall clock")
     p.add_argument("--signing-key", type=Path, default=None, help="MAVLink 2 signing key file")
+    p.add_argument(
+        "--no-faults", action="store_true", help="do not declare the radarnav/<id>/sim/fault queryable"
+    )
     add_zenoh_args(p)
     p.set_defaults(func=cmd_sim)
