@@ -500,7 +500,8 @@ class Flight:
         n_e, v_ne = self._collide(g, n_e, v_ne, d)
         self.pos = (n_e[0], n_e[1], d)
         self.vel = (v_ne[0], v_ne[1], vd)
-        self.accel = tuple((v1 - v0) / dt for v0, v1 in zip(old_vel, self.vel, strict=True))  # type: ignore[assignment]
+        v = self.vel
+        self.accel = ((v[0] - old_vel[0]) / dt, (v[1] - old_vel[1]) / dt, (v[2] - old_vel[2]) / dt)
         self._turn(g, dt)
 
     def _horizontal(self, g: Guidance, dt: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
