@@ -25,7 +25,9 @@ def _triple(text: str) -> tuple[float, float, float]:
 
 def build_parser() -> argparse.ArgumentParser:
     """Command-line options."""
-    p = argparse.ArgumentParser(prog="python -m sim.vehicle", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(
+        prog="python -m sim.vehicle", description="Simulated PX4-like vehicle speaking MAVLink 2 over UDP."
+    )
     p.add_argument(
         "--mavlink-out", default="udp:127.0.0.1:14540", help="where telemetry goes (udp:HOST:PORT)"
     )
