@@ -588,6 +588,7 @@ class FaultSwitches:
             "landed_state": int(v.landed_state),
             "position_ned_m": [n, e, d],
             "yaw_rad": v.yaw_rad,
+            "ground_amsl_m": v.ground_amsl_m,
             "time_boot_ms": v.time_boot_ms(),
             "collisions": v.collisions,
             "rejected_frames": v.rejected_frames,
