@@ -86,7 +86,11 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    asyncio.run(run_until_signalled(config))
+    try:
+        asyncio.run(run_until_signalled(config))
+    except OSError as exc:  # e.g. the listen port is taken
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     return 0
 
 
