@@ -1,0 +1,153 @@
+"""Benchmarks of the look-ahead policy and the offline simulator (issue 3); ``run()`` returns JSON-able dict.
+
+Decision latency is measured on the decision states of real episodes (beliefs, positions and proximity
+verdicts met along look-ahead missions), after one warm-up pass that fills the per-position caches
+(footprints and mu are cached for the whole episode, so a mission pays that cost once per new
+position). The brute-force ratio uses the same states in the same run. Run alone with
+``python -m tests.bench_policy``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planner.agent import Agent, reward_model
+from planner.math.radar import Pose
+from planner.mission import Mission, mission_from_data
+from planner.policy.lookahead import brute_force, search
+from sim.evaluation import jobs_for, run_jobs
+from sim.offline import load_sim_mission
+from sim.sensors import STREAM_DETECTOR, STREAM_RADAR, WorldSensors, step_rng
+from sim.world import World
+
+ROOT = Path(__file__).resolve().parent.parent
+MISSIONS = ROOT / "missions"
+
+State = tuple[np.ndarray, tuple[float, float], np.ndarray]
+
+
+def _states(mission: Mission, world: World, seeds: range) -> list[State]:
+    """(log-odds, position, first-move mask) before every decision of look-ahead episodes."""
+    sensors = WorldSensors(world, mission.radar)
+    out: list[State] = []
+    for seed in seeds:
+        agent = Agent(mission, seed)
+        for k in range(mission.steps):
+            prox = sensors.proximity(*agent.position_m)
+            out.append((agent.belief.logodds.copy(), agent.position_m, agent.first_move_mask(prox)))
+            agent.apply(agent.decide(prox))
+            x, y = agent.position_m
+            agent.observe(
+                sensors.scan(Pose(x, y), step_rng(seed, STREAM_RADAR, k)),
+                sensors.detection(x, y, step_rng(seed, STREAM_DETECTOR, k)).statistic,
+            )
+    return out
+
+
+def _latency(mission: Mission, states: list[State], horizon: int, engine: str = "levels") -> dict[str, Any]:
+    model = reward_model(mission)
+    p = mission.policy
+
+    def once(s: State) -> float:
+        t0 = time.perf_counter()
+        if engine == "brute":
+            brute_force(model, s[0], s[1], s[2], horizon, p.gamma, p.hover)
+        else:
+            search(model, s[0], s[1], s[2], horizon, p.gamma, p.hover, p.prune)
+        return time.perf_counter() - t0
+
+    model._cache.clear()
+    cold = np.array([once(s) for s in states]) * 1e3  # first pass fills the per-position caches
+    t = np.array([once(s) for s in states]) * 1e3
+    return {
+        "cold_first_ms": float(cold[0]),
+        "cold_median_ms": float(np.median(cold)),
+        "horizon": horizon,
+        "engine": engine,
+        "decisions": len(states),
+        "median_ms": float(np.median(t)),
+        "p95_ms": float(np.percentile(t, 95)),
+        "max_ms": float(t.max()),
+    }
+
+
+def _big_world() -> tuple[Mission, World]:
+    """100 x 100 cells of 1 m with scattered boxes; start in the middle."""
+    rng = np.random.default_rng(0)
+    boxes = []
+    for k in range(60):
+        x0, y0 = float(rng.integers(0, 95)), float(rng.integers(0, 95))
+        boxes.append(
+            {
+                "name": f"b{k}",
+                "x_m": [x0, x0 + float(rng.integers(0, 5))],
+                "y_m": [y0, y0 + float(rng.integers(0, 5))],
+            }
+        )
+    area = {"x_min_m": 0.0, "x_max_m": 99.0, "y_min_m": 0.0, "y_max_m": 99.0, "cell_m": 1.0}
+    world = World.model_validate(
+        {"name": "big", "area": area, "objects": boxes, "target": {"x_m": 99.0, "y_m": 0.0}}
+    )
+    start = next((float(x), 50.0) for x in range(50, 99) if not world.is_blocked(float(x), 50.0))
+    mission = mission_from_data(
+        {
+            "name": "big",
+            "area": area,
+            "start_m": list(start),
+            "radar": {"array": "10x10"},
+            "target_m": [99.0, 0.0],
+        },
+        "bench",
+    )
+    return mission, world
+
+
+def run(seeds: int = 4, eval_seeds: int = 5) -> dict[str, Any]:
+    mission, world = load_sim_mission(MISSIONS / "paper-10x10-t1.yaml")
+    paper_states = _states(mission, world, range(seeds))
+    out: dict[str, Any] = {"paper_grid": "21 x 21 cells of 0.5 m, 10x10 array, T_M = 13 (paper-10x10-t1)"}
+    for h in (4, 6, 8):
+        out[f"lookahead_T{h}_paper"] = _latency(mission, paper_states, h)
+    brute = _latency(mission, paper_states[: max(13, len(paper_states) // 2)], 4, "brute")
+    fast = _latency(mission, paper_states[: max(13, len(paper_states) // 2)], 4)
+    out["brute_T4_paper"] = brute
+    out["speedup_T4_vs_brute"] = brute["median_ms"] / fast["median_ms"]
+    big_mission, big_world = _big_world()
+    out["lookahead_T4_100x100_1m"] = _latency(big_mission, _states(big_mission, big_world, range(2)), 4)
+
+    paths = [str(p) for p in sorted(MISSIONS.glob("paper-*.yaml"))]
+    policies = ["lookahead", "greedy", "sweep", "random", "frontier", "fixed:T1"]
+    jobs = jobs_for(paths, policies, range(eval_seeds))
+    workers = os.cpu_count() or 1
+    t0 = time.perf_counter()
+    run_jobs(jobs, workers)
+    dt = time.perf_counter() - t0
+    out["evaluate"] = {
+        "episodes": len(jobs),
+        "workers": workers,
+        "elapsed_s": dt,
+        "missions_per_minute": 60.0 * len(jobs) / dt,
+        "policies": policies,
+    }
+    t0 = time.perf_counter()
+    la_jobs = jobs_for(paths[:2], ["lookahead"], range(eval_seeds))
+    run_jobs(la_jobs, 1)
+    out["evaluate"]["lookahead_missions_per_minute_1_process"] = (
+        60.0 * len(la_jobs) / (time.perf_counter() - t0)
+    )
+    out["targets"] = {
+        "lookahead_T4_paper_ms": 5.0,
+        "lookahead_T4_100x100_1m_ms": 50.0,
+        "lookahead_T8_paper_ms": 100.0,
+    }
+    return out
+
+
+if __name__ == "__main__":
+    print(json.dumps(run(), indent=2))
