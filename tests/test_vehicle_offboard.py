@@ -73,8 +73,9 @@ def test_offboard_refused_then_accepted_then_lost_into_hold_and_land() -> None:
         # accepted with a stream; default loss action is Hold
         streamer = SetpointStreamer(conn)
         _enter_offboard(conn, runner, streamer)
-        elapsed = _lose_stream(conn, runner, streamer, "AUTO.LOITER")
-        assert 1.0 <= elapsed <= 1.0 + 0.5, elapsed
+        elapsed = _lose_stream(conn, runner, streamer, "AUTO.LOITER")  # sim seconds
+        # COM_OF_LOSS_T = 1 s is judged on the companion's wall clock: SPEEDUP sim seconds
+        assert 1.0 <= elapsed / SPEEDUP <= 1.0 + 0.5, elapsed
         conn.wait_heartbeat_mode("LOITER")
         # COM_OBL_RC_ACT = 4 (Land), set over the parameter protocol
         echo = _set_int_param(conn, "COM_OBL_RC_ACT", 4)

@@ -165,8 +165,13 @@ class Flight:
         settle_tolerance_m: float = 0.02,
         settle_speed_m_s: float = 0.02,
         settle_yaw_tolerance_rad: float = math.radians(2.0),
+        link_time_scale: float = 1.0,
     ) -> None:
         self.params = params
+        # Offboard link health (the > 2 Hz rule and COM_OF_LOSS_T) is judged on the companion's wall
+        # clock: with speedup X, one wall second is X sim seconds. A companion streaming at real-time
+        # rates is then judged as PX4 would judge it, whatever the speedup.
+        self.link_time_scale = link_time_scale
         self.notify = notify
         self.is_blocked = is_blocked
         self.settle_tolerance_m = settle_tolerance_m
@@ -275,8 +280,9 @@ class Flight:
 
     def offboard_signal_ok(self, now: float) -> bool:
         """True when setpoints arrived at > 2 Hz over the last second and the latest is fresh."""
-        recent = [t for t in self.offboard.times if now - OFFBOARD_RATE_WINDOW_S < t <= now + 1.0]
-        fresh = now - self.offboard.last_time <= self.params.value("COM_OF_LOSS_T")
+        window = OFFBOARD_RATE_WINDOW_S * self.link_time_scale
+        recent = [t for t in self.offboard.times if now - window < t <= now + 1.0]
+        fresh = now - self.offboard.last_time <= self.params.value("COM_OF_LOSS_T") * self.link_time_scale
         return fresh and len(recent) > OFFBOARD_MIN_RATE_HZ * OFFBOARD_RATE_WINDOW_S
 
     def set_mode(self, mode: Px4Mode, now: float) -> MavResult:
@@ -427,7 +433,7 @@ class Flight:
     def _check_offboard_loss(self, now: float) -> None:
         if self.mode.name != "OFFBOARD":
             return
-        if now - self.offboard.last_time <= self.params.value("COM_OF_LOSS_T"):
+        if now - self.offboard.last_time <= self.params.value("COM_OF_LOSS_T") * self.link_time_scale:
             return
         action = self.params.int_value("COM_OBL_RC_ACT")
         if action in (OBL_TERMINATE, OBL_DISARM):

@@ -95,6 +95,7 @@ class Vehicle:
             c.settle_tolerance_m,
             c.settle_speed_m_s,
             c.settle_yaw_tolerance_rad,
+            link_time_scale=c.speedup,
         )
         self.battery = Battery(c.battery_cells, c.battery_drain_pct_per_min)
         self._boot_sim_s = self.clock.now()
