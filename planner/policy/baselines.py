@@ -14,7 +14,7 @@ import numpy as np
 from planner.math.grid import Grid
 from planner.math.moves import STEP_M
 from planner.policy.base import Choice, Policy, PolicyInput, destination, hover_choice
-from planner.policy.lattice import HOVER_INDEX, LatticeMap, bfs_first_move, lattice_map
+from planner.policy.lattice import HOVER_INDEX, LatticeMap, bfs_first_move, lattice_map, offset_of
 from planner.policy.rewards import RewardModel, choose_first_within
 from planner.trajectory import Trajectory
 
@@ -140,13 +140,10 @@ class Sweep(Policy):
         r = i % (2 * n - 2)
         return self.path[r] if r < n else self.path[2 * n - 2 - r]
 
-    def _offset(self, p: tuple[float, float]) -> tuple[int, int]:
-        return (round((p[0] - self.start_m[0]) / STEP_M), round((p[1] - self.start_m[1]) / STEP_M))
-
     def progress(self, history_m: tuple[tuple[float, float], ...]) -> int:
         ptr = 0
         for p in history_m[1:]:
-            off = self._offset(p)
+            off = offset_of(self.start_m, p)
             for i in range(ptr + 1, ptr + 1 + self.WINDOW):
                 if self.point(i) == off:
                     ptr = i
@@ -158,7 +155,7 @@ class Sweep(Policy):
             return hover_choice()
         occ = inp.belief.map_hat()
         lat = lattice_map(self.model.grid, occ, self.start_m)
-        here = lat.index[self._offset(inp.position_m)]
+        here = lat.index[offset_of(self.start_m, inp.position_m)]
         ptr = self.progress(inp.history_m)
         for i in range(ptr + 1, ptr + 2 * len(self.path)):
             goal = lat.index.get(self.point(i))
@@ -214,11 +211,8 @@ class Frontier(Policy):
         ix = np.clip(np.floor((lat.xs - grid.x_min_m) / grid.cell_m + 0.5), 0, grid.nx - 1).astype(int)
         iy = np.clip(np.floor((lat.ys - grid.y_min_m) / grid.cell_m + 0.5), 0, grid.ny - 1).astype(int)
         is_frontier = near[ix, iy]
-        off = (
-            round((inp.position_m[0] - self.start_m[0]) / STEP_M),
-            round((inp.position_m[1] - self.start_m[1]) / STEP_M),
-        )
-        found = bfs_first_move(lat, lat.index[off], inp.mask[:4], lambda n: bool(is_frontier[n]))
+        here = lat.index[offset_of(self.start_m, inp.position_m)]
+        found = bfs_first_move(lat, here, inp.mask[:4], lambda n: bool(is_frontier[n]))
         if found is None:
             return self.greedy.choose(inp)
         return Choice(found[0], None, 0)

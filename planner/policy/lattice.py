@@ -20,6 +20,11 @@ from planner.math.moves import STEP_M, action_set
 HOVER_INDEX = 4
 
 
+def offset_of(anchor_m: tuple[float, float], p_m: tuple[float, float]) -> tuple[int, int]:
+    """Integer lattice offset of point ``p_m`` from ``anchor_m`` (both on the UAV lattice)."""
+    return (round((p_m[0] - anchor_m[0]) / STEP_M), round((p_m[1] - anchor_m[1]) / STEP_M))
+
+
 @dataclass(frozen=True)
 class Ball:
     """Lattice offsets within L1 distance ``radius`` of the origin (index 0 is the origin)."""

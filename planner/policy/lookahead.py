@@ -159,7 +159,8 @@ class _Setup:
         """Entropy of the multisets parent ``pm`` + position ``q`` (and their state if ``keep``)."""
         m = len(pm)
         Hc = np.empty(m)
-        states = (np.empty((m, M1.shape[1])), np.empty((m, M1.shape[1])), np.empty((m, M1.shape[1])))
+        width = M1.shape[1] if keep else 0
+        states = (np.empty((m, width)), np.empty((m, width)), np.empty((m, width)))
         L = self.model.clamp
         for lo in range(0, m, _CHUNK):
             sl = slice(lo, min(m, lo + _CHUNK))
