@@ -39,6 +39,10 @@ log = logging.getLogger("radarnav.daemon")
 
 HEARTBEAT_LOST_S = 3.0
 START_DISTANCE_MAX_M = 1.5
+#: Modes PX4 falls back to on offboard loss (COM_OBL_RC_ACT); seen right after a link gap, they are a
+#: failsafe of ours, not a pilot's decision, and the daemon re-engages OFFBOARD.
+FAILSAFE_MODES = ("AUTO.LOITER", "AUTO.LAND", "AUTO.RTL", "POSCTL")
+FAILSAFE_WINDOW_S = 10.0
 
 
 class MissionAborted(RuntimeError):
@@ -73,6 +77,7 @@ class MissionDaemon:
         self.proximity: np.ndarray | None = None
         self._stop = asyncio.Event()
         self._offboard_wanted = False
+        self._reboots = 0
 
     # --- public ----------------------------------------------------------------------------
     def request_stop(self) -> None:
@@ -88,7 +93,7 @@ class MissionDaemon:
                 await self._fly()
             await self._end_action()
             return DaemonResult("completed", steps_done=self.agent.step, counters=self._counters())
-        except MissionAborted as exc:
+        except (MissionAborted, CheckpointError) as exc:
             log.error("mission aborted: %s", exc)
             await self._hold_safely()
             return DaemonResult("aborted", str(exc), self.agent.step, self._counters())
@@ -190,6 +195,7 @@ class MissionDaemon:
                 raise MissionAborted("vehicle refused to arm")
             if not await self.link.takeoff(self.mission.altitude_m, timeout_s=self.flight.step_timeout_s):
                 raise MissionAborted("takeoff did not reach the mission altitude")
+        self._reboots = self.link.state.reboots
         self.streamer.set(self._guard(self.agent.position_m))
         self.streamer.start()
         await asyncio.sleep(1.0)  # PX4 needs the stream before it accepts OFFBOARD
@@ -218,10 +224,27 @@ class MissionDaemon:
                 await asyncio.sleep(0.1)
             await asyncio.sleep(0.2)
             log.info("heartbeat back: mode %s", st.mode_name)
-            if st.mode_name != "OFFBOARD" and st.mode_name in ("AUTO.LOITER", "AUTO.LAND", "AUTO.RTL"):
-                log.info("vehicle fell back to %s during the link loss: re-engaging OFFBOARD", st.mode_name)
-                await self._enter_offboard()
+        if self._offboard_wanted and not st.armed:
+            await asyncio.sleep(0.5)  # let LOCAL_POSITION_NED show whether time_boot_ms went back
+            if st.reboots == self._reboots:
+                self._offboard_wanted = False
+                await self.streamer.stop()
+                raise MissionAborted("vehicle disarmed by someone else mid-mission: not commanding any more")
+        if st.reboots != self._reboots:
+            self._offboard_wanted = False
+            await self.streamer.stop()
+            raise MissionAborted(
+                "vehicle rebooted mid-mission (disarmed, landed): restart the daemon to resume"
+            )
         if self._offboard_wanted and st.mode_name != "OFFBOARD":
+            if st.mode_name in FAILSAFE_MODES and time.monotonic() - st.gap_end_monotonic < FAILSAFE_WINDOW_S:
+                log.warning(
+                    "vehicle fell back to %s after a %.1f s link loss: re-engaging OFFBOARD",
+                    st.mode_name,
+                    st.gap_s,
+                )
+                await self._enter_offboard()
+                return
             self._offboard_wanted = False
             await self.streamer.stop()
             raise MissionAborted(

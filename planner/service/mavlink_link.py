@@ -35,6 +35,7 @@ MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
 MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 POSITION_YAW_TYPE_MASK = 0x9F8  # position + yaw (INTERFACES.md §2)
+TELEMETRY_GAP_S = 1.5  # no HEARTBEAT for this long (PX4 sends 1 Hz) counts as a link gap
 UNSIGNED_ALLOWED = {mavlink2.MAVLINK_MSG_ID_HEARTBEAT, mavlink2.MAVLINK_MSG_ID_RADIO_STATUS}
 
 
@@ -76,6 +77,9 @@ class VehicleState:
     yaw_rad: float = 0.0
     position_monotonic: float = -math.inf
     time_boot_ms: int = 0
+    reboots: int = 0  # time_boot_ms went backwards: the autopilot restarted
+    gap_end_monotonic: float = -math.inf  # when telemetry resumed after a silence > TELEMETRY_GAP_S
+    gap_s: float = 0.0
     statustext: deque[str] = field(default_factory=lambda: deque(maxlen=50))
 
     def heartbeat_age_s(self) -> float:
@@ -220,7 +224,11 @@ class MavlinkLink:
         kind = msg.get_type()
         st = self.state
         if kind == "HEARTBEAT" and msg.get_srcComponent() == self.target_component:
-            st.heartbeat_monotonic = time.monotonic()
+            now = time.monotonic()
+            if now - st.heartbeat_monotonic > TELEMETRY_GAP_S and math.isfinite(st.heartbeat_monotonic):
+                st.gap_s, st.gap_end_monotonic = now - st.heartbeat_monotonic, now
+                log.warning("telemetry back after %.1f s of silence", st.gap_s)
+            st.heartbeat_monotonic = now
             st.armed = bool(msg.base_mode & px4_modes.MAV_MODE_FLAG_SAFETY_ARMED)
             if st.custom_mode != msg.custom_mode or st.mode_name == "UNKNOWN":
                 st.custom_mode = msg.custom_mode
@@ -229,6 +237,9 @@ class MavlinkLink:
             st.position_ned_m = (msg.x, msg.y, msg.z)
             st.velocity_ned_m_s = (msg.vx, msg.vy, msg.vz)
             st.position_monotonic = time.monotonic()
+            if msg.time_boot_ms + 1000 < st.time_boot_ms:
+                st.reboots += 1
+                log.warning("vehicle rebooted (time_boot_ms %d -> %d)", st.time_boot_ms, msg.time_boot_ms)
             st.time_boot_ms = msg.time_boot_ms
         elif kind == "ATTITUDE":
             st.yaw_rad = msg.yaw
