@@ -22,7 +22,7 @@ from planner.math.moves import STEP_M
 from planner.math.occupancy import CLAMP_DEFAULT
 from planner.math.radar import RadarConfig
 from planner.policy.config import PolicyConfig
-from planner.trajectory import TRAJECTORY_DIR
+from planner.trajectory import TRAJECTORY_DIR, load_trajectory
 from planner.validation import ConfigError, load_yaml, validate_model
 
 VEHICLE_ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}$"
@@ -171,16 +171,27 @@ class Mission(BaseModel):
         return None if self.world is None else Path(self.world)
 
 
-def _resolve(base: Path, value: str) -> str:
-    p = Path(value).expanduser()
-    return str(p if p.is_absolute() else (base / p).resolve())
+def _resolve(base: Path, value: str, field: str = "path") -> str:
+    """``value`` relative to ``base`` (``~`` expanded); unusable paths raise ``ConfigError``."""
+    try:
+        p = Path(value).expanduser()
+        return str(p if p.is_absolute() else (base / p).resolve())
+    except (RuntimeError, ValueError, OSError) as exc:
+        raise ConfigError(f"{field} = {value[:80]!r}: not a usable path ({exc})") from None
 
 
 def resolve_trajectory(value: str, base: Path) -> str:
     """A bundled trajectory name (``T1``) stays as is; anything else is a path relative to ``base``."""
-    if re.fullmatch(r"[A-Za-z0-9_-]+", value) and (TRAJECTORY_DIR / f"{value}.yaml").exists():
+    if re.fullmatch(r"[A-Za-z0-9_-]{1,64}", value) and (TRAJECTORY_DIR / f"{value}.yaml").exists():
         return value
-    return _resolve(base, value)
+    return _resolve(base, value, "policy.trajectory")
+
+
+def _is_file(path: str) -> bool:
+    try:
+        return Path(path).is_file()
+    except (ValueError, OSError):
+        return False
 
 
 def mission_from_data(data: object, source: str, base_dir: Path | str = ".") -> Mission:
@@ -188,18 +199,19 @@ def mission_from_data(data: object, source: str, base_dir: Path | str = ".") -> 
     m = validate_model(Mission, data, source)
     base = Path(base_dir)
     update: dict[str, object] = {}
-    if m.world is not None:
-        world = _resolve(base, m.world)
-        if not Path(world).is_file():
-            raise ConfigError(f"{source}: world = {m.world!r}: no such file ({world})")
-        update["world"] = world
-    if m.policy.trajectory is not None:
-        traj = resolve_trajectory(m.policy.trajectory, base)
-        from planner.trajectory import load_trajectory
-
+    try:
+        if m.world is not None:
+            world = _resolve(base, m.world, "world")
+            if not _is_file(world):
+                raise ConfigError(f"world = {m.world[:80]!r}: no such file ({world[:200]})")
+            update["world"] = world
+        traj = None if m.policy.trajectory is None else resolve_trajectory(m.policy.trajectory, base)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+    if traj is not None and m.policy.trajectory is not None:
         try:
             t = load_trajectory(traj)
-        except ConfigError as exc:
+        except (ConfigError, ValueError, OSError) as exc:
             raise ConfigError(f"{source}: policy.trajectory = {m.policy.trajectory!r}: {exc}") from None
         if tuple(t.start_m) != tuple(m.start_m) and m.policy.name == "fixed":
             raise ConfigError(

@@ -177,3 +177,18 @@ def test_not_yaml(tmp_path: Path) -> None:
     p.write_text("name: [unclosed")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_mission(p)
+
+
+@pytest.mark.parametrize("value", ["~nosuchuser_radarnav/w.yaml", "w\x00.yaml", "w" * 300])
+@pytest.mark.parametrize("key", ["world", "trajectory"])
+def test_unusable_paths_are_config_errors(key: str, value: str) -> None:
+    from planner.mission import mission_from_data
+
+    data: dict[str, Any] = {"name": "t"}
+    if key == "world":
+        data["world"] = value
+    else:
+        data["policy"] = {"name": "fixed", "trajectory": value}
+    with pytest.raises(ConfigError) as exc:
+        mission_from_data(data, "m.yaml", MISSIONS)
+    assert ("world = " if key == "world" else "policy.trajectory = ") in str(exc.value)

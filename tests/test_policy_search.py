@@ -138,12 +138,13 @@ def test_tie_break_is_lexicographic() -> None:
 
 def test_vectorised_admissibility_matches_moves() -> None:
     rng = np.random.default_rng(5)
-    for _ in range(50):
-        grid = Grid(0.0, float(rng.integers(2, 7)), 0.0, float(rng.integers(2, 7)), 0.5)
+    for k in range(80):
+        cell = (0.5, 0.25, 1.0, 0.1)[k % 4]
+        grid = Grid(0.0, float(rng.integers(2, 7)), 0.0, float(rng.integers(2, 7)), cell)
         occ = rng.random(grid.shape) < 0.3
         b = ball(3, True)
-        x0 = float(rng.integers(0, grid.nx)) * 0.5
-        y0 = float(rng.integers(0, grid.ny)) * 0.5
+        x0 = float(rng.integers(0, grid.nx)) * cell
+        y0 = float(rng.integers(0, grid.ny)) * cell
         xs, ys = x0 + b.offsets[:, 0], y0 + b.offsets[:, 1]
         got = admissible(grid, occ, xs, ys, hover=True)
         for k in range(len(xs)):
