@@ -78,6 +78,7 @@ class MissionDaemon:
         self._stop = asyncio.Event()
         self._offboard_wanted = False
         self._reboots = 0
+        self._resume()  # raises CheckpointError for a corrupt or foreign checkpoint: refuse to start
 
     # --- public ----------------------------------------------------------------------------
     def request_stop(self) -> None:
@@ -85,7 +86,6 @@ class MissionDaemon:
         self._stop.set()
 
     async def run(self) -> DaemonResult:
-        self._resume()
         try:
             await self._connect()
             if not self.agent.done:
@@ -342,11 +342,9 @@ class MissionDaemon:
         await self.streamer.stop()
 
     async def _hold_safely(self) -> None:
+        """Hold position. The checkpoint on disk is the one written after the last observed step:
+        a move in flight is decided again (identically) on resume, so nothing is written here."""
         self._offboard_wanted = False
-        try:
-            self._checkpoint()
-        except Exception as exc:  # a checkpoint failure must not stop the hold
-            log.error("checkpoint failed: %s", exc)
         if self.link.state.mode_name == "OFFBOARD":
             await self.link.set_mode("AUTO.LOITER")
 

@@ -1,0 +1,301 @@
+"""Fault injection against the live daemon: every fault ends in a safe, logged state, no step lost.
+
+Real parts only: ``radarnav sim`` and ``radarnav run`` as child processes on free loopback ports, the
+faults produced by the sim's switches (``radarnav/<id>/sim/fault``) or by the operating system
+(SIGKILL, an unwritable checkpoint). docs/reliability.md lists each fault with the test below.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import zenoh
+from pymavlink import mavutil
+
+from planner.cli.replay import SimHandle, bundled_sim, free_udp_port
+from planner.protocol.zenoh_config import client_config, free_tcp_port, open_session
+from sim.faults import inject_fault
+from tests.live_helpers import (
+    DEFAULT,
+    ROOT,
+    assert_live_equals_offline,
+    offline,
+    radarnav,
+    start_daemon,
+    steps,
+)
+
+pytestmark = pytest.mark.timeout(300)
+
+WORLD = ROOT / "missions" / "worlds" / "paper-room.yaml"
+SPEEDUP = 5.0
+VID = "uav1"
+EXIT_ABORTED = 3
+
+
+@dataclass
+class Rig:
+    sim: SimHandle
+    session: zenoh.Session
+    out: Path
+
+    @property
+    def log_path(self) -> Path:
+        return self.out.parent / f"{self.out.name}.daemon.log"
+
+    def log(self) -> str:
+        return self.log_path.read_text() if self.log_path.exists() else ""
+
+    def daemon(self, *extra: str) -> subprocess.Popen[bytes]:
+        return start_daemon(DEFAULT, self.sim.mavlink, self.sim.zenoh, self.out, 0, *extra)
+
+    def fault(self, **params: Any) -> dict[str, Any]:
+        return inject_fault(self.session, VID, **params)
+
+    def wait_steps(self, n: int, proc: subprocess.Popen[bytes], timeout_s: float = 120) -> None:
+        deadline = time.monotonic() + timeout_s
+        while len(steps(self.out)) < n:
+            assert proc.poll() is None, self.log()
+            assert time.monotonic() < deadline, f"no step {n} within {timeout_s} s\n{self.log()}"
+            time.sleep(0.02)
+
+    def finish(self, proc: subprocess.Popen[bytes], timeout_s: float = 180) -> int:
+        try:
+            return proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            raise AssertionError(f"daemon did not finish\n{self.log()}") from None
+
+    def assert_complete_and_offline(self) -> None:
+        live = steps(self.out)
+        assert [s["step"] for s in live] == list(range(13)), self.log()
+        assert_live_equals_offline(live, offline(DEFAULT, 0)[1])
+
+
+@contextlib.contextmanager
+def rig(tmp_path: Path, sim_extra: list[str] | None = None) -> Iterator[Rig]:
+    out = tmp_path / "run"
+    out.mkdir()
+    with bundled_sim(DEFAULT, WORLD, 0, SPEEDUP, tmp_path / "sim.log", sim_extra) as sim:
+        session = open_session(client_config(sim.zenoh))
+        try:
+            yield Rig(sim, session, out)
+        finally:
+            session.close()
+
+
+def tlog_positions(path: Path) -> np.ndarray:
+    log = mavutil.mavlink_connection(str(path))
+    pts = []
+    while (m := log.recv_match(type="LOCAL_POSITION_NED")) is not None:
+        pts.append((m.x, m.y))
+    return np.asarray(pts)
+
+
+def assert_inside_geofence(out: Path, margin_m: float = 0.35) -> None:
+    pts = tlog_positions(out / "mission.tlog")
+    assert pts.size and pts.min() >= -margin_m and pts.max() <= 10.0 + margin_m
+
+
+@pytest.mark.parametrize("seconds", [2, 5, 30])
+def test_mavlink_silence_holds_then_resumes(tmp_path: Path, seconds: int) -> None:
+    with rig(tmp_path) as r:
+        d = r.daemon()
+        r.wait_steps(3, d)
+        r.fault(kind="silence", seconds=seconds)
+        assert r.finish(d, 120 + seconds) == 0, r.log()
+        log = r.log()
+    r.assert_complete_and_offline()
+    assert_inside_geofence(r.out)
+    assert "re-engaging OFFBOARD" in log  # the vehicle fell back to Hold after COM_OF_LOSS_T
+    assert ("heartbeat lost" in log) == (seconds > 3)
+
+
+def test_vehicle_reboot_mid_mission_stops_then_resumes_on_restart(tmp_path: Path) -> None:
+    with rig(tmp_path) as r:
+        d = r.daemon()
+        r.wait_steps(4, d)
+        r.fault(kind="reboot")
+        assert r.finish(d) == EXIT_ABORTED
+        assert "vehicle rebooted mid-mission" in r.log()
+        kept = steps(r.out)
+        assert 4 <= len(kept) < 13
+        assert r.finish(r.daemon()) == 0, r.log()  # re-arms, takes off, continues from the checkpoint
+    r.assert_complete_and_offline()
+
+
+@pytest.mark.parametrize(
+    ("kind", "message"), [("refuse_offboard", "refused OFFBOARD"), ("refuse_arm", "refused to arm")]
+)
+def test_vehicle_refusing_offboard_or_arm(tmp_path: Path, kind: str, message: str) -> None:
+    with rig(tmp_path) as r:
+        r.fault(kind=kind, on=1)
+        assert r.finish(r.daemon()) == EXIT_ABORTED
+        assert message in r.log()
+        status = r.fault(kind="status")
+        assert status["mode"] != "OFFBOARD"
+        assert steps(r.out) == []
+        r.fault(kind=kind, on=0)
+        assert r.finish(r.daemon()) == 0, r.log()
+    r.assert_complete_and_offline()
+
+
+def test_pilot_takeover_stops_commanding(tmp_path: Path) -> None:
+    with rig(tmp_path) as r:
+        d = r.daemon()
+        r.wait_steps(3, d)
+        r.fault(kind="mode", name="POSCTL")
+        assert r.finish(d) == EXIT_ABORTED
+        assert "pilot takeover: vehicle switched to POSCTL" in r.log()
+        time.sleep(1.0)
+        assert r.fault(kind="status")["mode"] == "POSCTL"  # the daemon did not fight the pilot
+        kept = steps(r.out)
+        assert 3 <= len(kept) < 13
+    assert_live_equals_offline(kept, offline(DEFAULT, 0)[1][: len(kept)])
+
+
+def test_radar_death_holds_the_vehicle(tmp_path: Path) -> None:
+    with rig(tmp_path) as r:
+        d = r.daemon()
+        r.wait_steps(3, d)
+        r.fault(kind="radar_die")
+        assert r.finish(d) == EXIT_ABORTED
+        log = r.log()
+        assert "scan timeout" in log and "lost" in log
+        assert r.fault(kind="status")["mode"] == "AUTO.LOITER"
+        kept = steps(r.out)
+    assert_live_equals_offline(kept, offline(DEFAULT, 0)[1][: len(kept)])
+
+
+def test_radar_stall_is_retried(tmp_path: Path) -> None:
+    with rig(tmp_path) as r:
+        d = r.daemon()
+        r.wait_steps(3, d)
+        r.fault(kind="radar_stall", seconds=7)  # longer than one scan_timeout_s (5 s): a retry is needed
+        assert r.finish(d) == 0, r.log()
+        assert "attempt 1" in r.log()
+    r.assert_complete_and_offline()
+
+
+def test_radar_garbage_is_rejected_and_counted(tmp_path: Path) -> None:
+    with rig(tmp_path) as r:
+        d = r.daemon()
+        r.wait_steps(2, d)
+        r.fault(kind="radar_garbage", count=60)
+        assert r.finish(d) == 0, r.log()
+    rejected = json.loads((r.out / "summary.json").read_text())["counters"]["scans_rejected"]
+    assert sum(rejected.values()) >= 30 and len(rejected) >= 3, rejected
+    r.assert_complete_and_offline()
+
+
+def test_zenoh_router_restart(tmp_path: Path) -> None:
+    """Sim and daemon are clients of a separate router process, which is killed and restarted."""
+    port = free_tcp_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    router_code = (
+        "import signal, threading; from planner.protocol.zenoh_config import open_router; "
+        f"s, ep = open_router(port={port}); print('router', ep, flush=True); threading.Event().wait()"
+    )
+
+    def start_router() -> subprocess.Popen[bytes]:
+        p = subprocess.Popen([sys.executable, "-c", router_code], stdout=subprocess.PIPE, cwd=ROOT)
+        assert p.stdout is not None and b"router" in p.stdout.readline()
+        return p
+
+    router = start_router()
+    udp_out, udp_in = free_udp_port(), free_udp_port()
+    out = tmp_path / "run"
+    out.mkdir()
+    sim_log = (tmp_path / "sim.log").open("ab")
+    sim = subprocess.Popen(
+        radarnav("sim", "--mission", str(DEFAULT), "--world", str(WORLD), "--speedup", str(SPEEDUP),
+                 "--mavlink-out", f"udp:127.0.0.1:{udp_out}", "--mavlink-in", f"127.0.0.1:{udp_in}",
+                 "--zenoh-connect", endpoint), stdout=sim_log, stderr=subprocess.STDOUT,
+    )  # fmt: skip
+    try:
+        while b"sim: vehicle" not in (tmp_path / "sim.log").read_bytes():
+            assert sim.poll() is None
+            time.sleep(0.05)
+        d = start_daemon(DEFAULT, f"udpin:127.0.0.1:{udp_out}", endpoint, out, 0)
+        deadline = time.monotonic() + 120
+        while len(steps(out)) < 3:
+            assert d.poll() is None and time.monotonic() < deadline
+            time.sleep(0.02)
+        router.send_signal(signal.SIGKILL)
+        router.wait()
+        time.sleep(2.0)
+        router = start_router()
+        assert d.wait(timeout=180) == 0, (out.parent / "run.daemon.log").read_text()
+    finally:
+        for p in (sim, router):
+            p.terminate()
+            p.wait(timeout=20)
+        sim_log.close()
+    assert [s["step"] for s in steps(out)] == list(range(13))
+    assert_live_equals_offline(steps(out), offline(DEFAULT, 0)[1])
+
+
+def test_sigkill_20_times_at_random_moments(tmp_path: Path) -> None:
+    rng = np.random.default_rng(2026)
+    with rig(tmp_path) as r:
+        kills = 0
+        while kills < 20:
+            d = r.daemon()
+            time.sleep(float(rng.uniform(0.8, 2.5)))
+            if d.poll() is not None:  # finished before the kill: the mission is over
+                break
+            d.send_signal(signal.SIGKILL)
+            d.wait(timeout=10)
+            kills += 1
+        assert kills == 20, f"mission finished after only {kills} kills"
+        assert r.finish(r.daemon()) == 0, r.log()
+        assert r.log().count("resumed from checkpoint") >= 15
+    r.assert_complete_and_offline()
+
+
+def test_checkpoint_write_failure_holds_and_keeps_the_last_checkpoint(tmp_path: Path) -> None:
+    """Fault made on demand: the checkpoint's temporary file name is taken by a directory (EISDIR)."""
+    with rig(tmp_path) as r:
+        d = r.daemon()
+        r.wait_steps(3, d)
+        blocker = r.out / ".checkpoint.json.tmp"
+        blocker.mkdir()
+        assert r.finish(d) == EXIT_ABORTED
+        assert "cannot write" in r.log()
+        assert r.fault(kind="status")["mode"] == "AUTO.LOITER"
+        saved = json.loads((r.out / "checkpoint.json").read_text())  # still a valid checkpoint
+        assert saved["agent"]["step"] >= 3
+        blocker.rmdir()
+        assert r.finish(r.daemon()) == 0, r.log()
+    r.assert_complete_and_offline()
+
+
+@pytest.mark.parametrize("damage", ["garbage", "truncated"])
+def test_corrupt_checkpoint_at_start_is_refused(tmp_path: Path, damage: str) -> None:
+    with rig(tmp_path) as r:
+        d = r.daemon()
+        r.wait_steps(2, d)
+        d.send_signal(signal.SIGKILL)
+        d.wait(timeout=10)
+        path = r.out / "checkpoint.json"
+        good = path.read_bytes()
+        bad = b"\x00garbage{" if damage == "garbage" else good[: len(good) // 2]
+        path.write_bytes(bad)
+        proc = subprocess.run(
+            radarnav("run", str(DEFAULT), "--mavlink", r.sim.mavlink, "--zenoh-connect", r.sim.zenoh,
+                     "--out", str(r.out)), capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert proc.returncode == 2
+        assert "corrupt or truncated" in proc.stderr and "refusing to start" in proc.stderr
+        assert path.read_bytes() == bad  # never silently reset
