@@ -48,7 +48,7 @@ class Sim:
     radar: RadarConfig
     proc: Any
 
-    def fault(self, **params: object) -> dict[str, Any]:
+    def fault(self, **params: Any) -> dict[str, Any]:
         return inject_fault(self.session, VID, **params)
 
     def status(self) -> dict[str, Any]:
@@ -142,7 +142,7 @@ def test_parameter_parsing_and_selector() -> None:
 
 
 def test_bad_requests_get_error_replies_and_status_answers(sim: Sim) -> None:
-    for params, pattern in [
+    cases: list[tuple[dict[str, Any], str]] = [
         ({"kind": "nope"}, "not one of"),
         ({"kind": "silence"}, "seconds is required"),
         ({"kind": "silence", "seconds": "nan"}, "outside"),
@@ -152,7 +152,8 @@ def test_bad_requests_get_error_replies_and_status_answers(sim: Sim) -> None:
         ({"kind": "radar_garbage", "count": 0}, "outside"),
         ({"kind": "radar_garbage", "variant": "poison"}, "not one of"),
         ({"kind": "radar_garbage", "variant": "old_seq"}, "not sent any scan"),
-    ]:
+    ]
+    for params, pattern in cases:
         with pytest.raises(FaultError, match=pattern):
             sim.fault(**params)
     st = sim.status()

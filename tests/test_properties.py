@@ -6,7 +6,7 @@
     the geofence, into or through a believed-occupied cell, or a move the proximity verdict blocks;
     when the guard refuses, holding the current point is always accepted. Random worlds (random
     boxes): ``sim.offline.run_episode`` never enters a truly occupied cell nor leaves the area.
-(b) The estimator: for any valid scan (non-negative finite energies from 0 and subnormals to 1e100 J,
+(b) The estimator: for any valid scan (non-negative finite energies from 0 and subnormals to 1e120 J,
     any pose inside the area, any clamp) the belief stays finite and within its clamp; an invalid scan
     raises ``ScanError`` and leaves the belief unchanged.
 (c) Mission validation never raises anything but ``ConfigError`` for arbitrary YAML-ish data
@@ -15,7 +15,8 @@
 Examples actually run are counted per test, printed (``pytest -s``) and written to
 ``<pytest basetemp>/property_counts.json``. Known defects of code outside this file are pinned by the
 ``xfail(strict=True)`` tests at the end (they turn into failures once fixed, so the marker goes), and
-their inputs are kept out of the generators by the ``KNOWN_*`` predicates.
+their inputs are kept out of the generators (``GUARDED_CELLS``, ``KNOWN_ENERGY_OVERFLOW_J``, no invalid
+UTF-8 in mission files).
 """
 
 from __future__ import annotations
@@ -430,8 +431,10 @@ KNOWN_ENERGY_OVERFLOW_J = 1e120
 
 energies = st.one_of(
     st.floats(0.0, 1e-12),  # around the noise energy E_n ~ 3e-18 J
-    st.floats(0.0, 1e100),
-    st.sampled_from([0.0, 5e-324, 2.2e-308, 1e-300, 3.4e-18, 1e-9, 1.0, 1e50, 1e100]),
+    st.floats(0.0, KNOWN_ENERGY_OVERFLOW_J),
+    st.sampled_from(
+        [0.0, 5e-324, 2.2e-308, 1e-300, 3.4e-18, 1e-9, 1.0, 1e50, 1e100, KNOWN_ENERGY_OVERFLOW_J]
+    ),
 )
 
 
@@ -534,25 +537,6 @@ def test_invalid_scan_raises_scan_error_and_leaves_the_belief_unchanged(
 VALID_MISSION: dict[str, Any] = yaml.safe_load((REPO / "missions/default.yaml").read_text())
 VALID_MISSION.pop("world")  # resolved against the mission directory: kept out of the base dict
 
-#: Path-valued fields whose values crash path resolution in ``planner.mission`` (known defect, pinned by
-#: ``test_known_defect_path_values_escape_config_error``): a leading "~", a NUL byte, a very long name.
-PATH_KEYS = ("world", "trajectory")
-
-
-def known_path_defect(value: object) -> bool:
-    return isinstance(value, str) and (value.startswith("~") or "\x00" in value or len(value) > 200)
-
-
-def has_known_path_defect(data: object) -> bool:
-    if isinstance(data, dict):
-        return any(
-            (k in PATH_KEYS and known_path_defect(v)) or has_known_path_defect(v) for k, v in data.items()
-        )
-    if isinstance(data, list):
-        return any(has_known_path_defect(v) for v in data)
-    return False
-
-
 KEYS = sorted(
     {"name", "description", "area", "start_m", "altitude_m", "steps", "radar", "belief", "detector"}
     | {"target_m", "policy", "world", "flight", "x_min_m", "x_max_m", "cell_m", "array", "clamp"}
@@ -590,7 +574,6 @@ def check_mission(data: object, base_dir: Path) -> Mission | None:
 @settings(PROPS, max_examples=2500)
 @given(yamlish)
 def test_mission_validation_raises_only_config_error_for_arbitrary_data(data: object) -> None:
-    assume(not has_known_path_defect(data))
     check_mission(data, REPO / "missions")
     count("mission_arbitrary")
 
@@ -639,7 +622,6 @@ def mutated_missions(draw: st.DrawFn) -> dict[str, Any]:
 @given(mutated_missions())
 @example(VALID_MISSION)
 def test_mutated_valid_mission_raises_only_config_error(data: dict[str, Any]) -> None:
-    assume(not has_known_path_defect(data))
     check_mission(data, REPO / "missions")
     count("mission_mutated")
 
@@ -667,7 +649,6 @@ no_surrogates = st.characters(blacklist_categories=["Cs"])
     )
 )
 def test_load_mission_from_a_file_raises_only_config_error(mission_dir: Path, text: str) -> None:
-    assume("~" not in text and "\x00" not in text)  # see known_path_defect
     path = mission_dir / "m.yaml"
     path.write_text(text, encoding="utf-8")
     try:
@@ -708,13 +689,10 @@ def test_known_defect_astronomic_energies_give_a_nan_belief() -> None:
     assert np.isfinite(og.logodds).all() and (np.abs(og.logodds) <= og.clamp).all()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="planner/mission.py _resolve: Path.expanduser/resolve raise RuntimeError/ValueError/OSError",
-)
 @pytest.mark.parametrize("value", ["~nosuchuser_radarnav/w.yaml", "w\x00.yaml", "w" * 300])
 @pytest.mark.parametrize("key", ["world", "trajectory"])
-def test_known_defect_path_values_escape_config_error(key: str, value: str) -> None:
+def test_unusable_path_values_are_config_errors(key: str, value: str) -> None:
+    """Found by the generators above (fixed in planner/mission.py, 9d9d5e3): kept as a regression."""
     data = json.loads(json.dumps(VALID_MISSION))
     if key == "world":
         data["world"] = value
