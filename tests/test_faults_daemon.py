@@ -84,10 +84,10 @@ class Rig:
 
 
 @contextlib.contextmanager
-def rig(tmp_path: Path, sim_extra: list[str] | None = None) -> Iterator[Rig]:
+def rig(tmp_path: Path, sim_extra: list[str] | None = None, speedup: float = SPEEDUP) -> Iterator[Rig]:
     out = tmp_path / "run"
     out.mkdir()
-    with bundled_sim(DEFAULT, WORLD, 0, SPEEDUP, tmp_path / "sim.log", sim_extra) as sim:
+    with bundled_sim(DEFAULT, WORLD, 0, speedup, tmp_path / "sim.log", sim_extra) as sim:
         session = open_session(client_config(sim.zenoh))
         try:
             yield Rig(sim, session, out)
@@ -246,21 +246,26 @@ def test_zenoh_router_restart(tmp_path: Path) -> None:
     assert_live_equals_offline(steps(out), offline(DEFAULT, 0)[1])
 
 
-def test_sigkill_20_times_at_random_moments(tmp_path: Path) -> None:
+def test_sigkill_20_times_at_random_steps(tmp_path: Path) -> None:
+    """20 SIGKILLs at random steps (sorted, repeats allowed) and random moments within the step."""
     rng = np.random.default_rng(2026)
-    with rig(tmp_path) as r:
-        kills = 0
-        while kills < 20:
+    targets = np.sort(rng.integers(0, 12, size=20))
+    with rig(tmp_path, speedup=2.0) as r:
+        resumable = 0  # lives started with a checkpoint on disk
+        for target in targets:
+            resumable += (r.out / "checkpoint.json").exists()
+            engaged = r.log().count("OFFBOARD confirmed")
             d = r.daemon()
-            time.sleep(float(rng.uniform(0.8, 2.5)))
-            if d.poll() is not None:  # finished before the kill: the mission is over
-                break
+            deadline = time.monotonic() + 60
+            while r.log().count("OFFBOARD confirmed") <= engaged or len(steps(r.out)) < target:
+                assert d.poll() is None and time.monotonic() < deadline, r.log()
+                time.sleep(0.01)
+            time.sleep(float(rng.uniform(0.0, 0.3)))  # mid-move, mid-scan or mid-checkpoint
             d.send_signal(signal.SIGKILL)
             d.wait(timeout=10)
-            kills += 1
-        assert kills == 20, f"mission finished after only {kills} kills"
+        resumable += (r.out / "checkpoint.json").exists()
         assert r.finish(r.daemon()) == 0, r.log()
-        assert r.log().count("resumed from checkpoint") >= 15
+        assert r.log().count("resumed from checkpoint") == resumable >= 19
     r.assert_complete_and_offline()
 
 
