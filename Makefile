@@ -15,9 +15,15 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# The main job: the daemon flies the default paper mission against the bundled simulated vehicle
+# (MAVLink over UDP, radar over Zenoh, all on loopback) and writes its report; then the paper's
+# Fig. 3 (mapping along T1) and Fig. 4 (detector ROC) next to it.
 demo: $(STAMP)
+	rm -rf $(OUT)
+	$(BIN)/radarnav replay missions/default.yaml --seed 0 --out $(OUT)/replay
 	$(BIN)/radarnav map --world missions/worlds/paper-room.yaml --array 10x10 --trajectory T1 --out $(OUT)/map
-	$(BIN)/radarnav roc --out $(OUT)/roc
+	$(BIN)/radarnav roc --out $(OUT)/roc --quiet
+	@echo "report: $(OUT)/replay/summary.json, trajectory.png, curves.png, map.pgm; figures in $(OUT)/map, $(OUT)/roc"
 
 lint: $(STAMP)
 	$(BIN)/ruff check planner sim tests

@@ -19,7 +19,9 @@ def test_checkpoint_round_trip(tmp_path: Path) -> None:
     assert not list(tmp_path.glob(".*.tmp"))
 
 
-@pytest.mark.parametrize("content", [b"", b'{"format": "radarnav-checkpoint/1", "step": 3', b"\x00\xff", b"[1, 2]"])
+@pytest.mark.parametrize(
+    "content", [b"", b'{"format": "radarnav-checkpoint/1", "step": 3', b"\x00\xff", b"[1, 2]"]
+)
 def test_corrupt_checkpoint_is_refused(tmp_path: Path, content: bytes) -> None:
     (tmp_path / "checkpoint.json").write_bytes(content)
     with pytest.raises(CheckpointError, match="checkpoint"):

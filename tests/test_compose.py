@@ -1,4 +1,4 @@
-"""docker-compose.yml cannot run here (no Docker engine); check it parses and every radarnav command is valid."""
+"""docker-compose.yml cannot run here (no Docker engine): it parses, every radarnav command is valid."""
 
 from pathlib import Path
 
@@ -24,4 +24,4 @@ def test_compose_services_are_valid_radarnav_invocations() -> None:
             if path is not None:
                 assert (ROOT / path).is_file(), path
         assert args.zenoh_connect == ["tcp/zenoh:7447"]
-    assert "ENTRYPOINT [\"radarnav\"]" in (ROOT / "Dockerfile").read_text()
+    assert 'ENTRYPOINT ["radarnav"]' in (ROOT / "Dockerfile").read_text()

@@ -9,7 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink import mavutil
 
-from sim.vehicle import dynamics, px4_modes
+from planner.protocol import px4_modes
+from sim.vehicle import dynamics
 from sim.vehicle.config import VehicleConfig, parse_udp_address
 from sim.vehicle.flight import Flight, LandedState, MavResult, OffboardSetpoint
 from sim.vehicle.params import MAV_PARAM_TYPE_INT32, OBL_LAND, decode_value, encode_value

@@ -5,6 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import zenoh
+
+    from planner.protocol.zenoh_config import Mode
 
 
 def floats(text: str) -> tuple[float, ...]:
@@ -48,14 +54,22 @@ def add_zenoh_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--zenoh-config", type=Path, default=None, help="zenoh JSON5 config file (TLS, ACL, ...)")
 
 
-def zenoh_config_from_args(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+def zenoh_mode_from_args(args: argparse.Namespace) -> Mode | None:
+    """``--zenoh-mode``, else router when listening, client when connecting, else the config file's."""
+    mode: Mode | None = args.zenoh_mode or (
+        "router" if args.zenoh_listen else "client" if args.zenoh_connect else None
+    )
+    return mode
+
+
+def zenoh_config_from_args(args: argparse.Namespace) -> zenoh.Config:
     """A ``zenoh.Config`` from the ``add_zenoh_args`` options (no discovery: an endpoint is required)."""
     from planner.protocol.zenoh_config import zenoh_config
     from planner.validation import ConfigError
 
     if not (args.zenoh_connect or args.zenoh_listen or args.zenoh_config):
         raise ConfigError("give --zenoh-connect, --zenoh-listen or --zenoh-config (no discovery is used)")
-    mode = args.zenoh_mode or ("router" if args.zenoh_listen else "client" if args.zenoh_connect else None)
+    mode = zenoh_mode_from_args(args)
     return zenoh_config(
         mode,
         listen=args.zenoh_listen or None,

@@ -19,7 +19,7 @@ import signal
 from pathlib import Path
 from typing import Any
 
-from planner.cli.common import floats
+from planner.cli.common import add_zenoh_args, floats, zenoh_config_from_args, zenoh_mode_from_args
 from planner.validation import ConfigError
 
 log = logging.getLogger("radarnav.radar")
@@ -128,7 +128,7 @@ async def run_radar(args: argparse.Namespace) -> int:
     from planner.math.radar import RadarConfig
     from planner.protocol.frames import MissionFrame
     from planner.protocol.scan import VEHICLE_ID_RE
-    from planner.protocol.zenoh_config import Mode, open_session, zenoh_config
+    from planner.protocol.zenoh_config import open_session
     from sim.radar_plugin import RadarPlugin, SettleConfig
     from sim.world import load_world
 
@@ -149,17 +149,8 @@ async def run_radar(args: argparse.Namespace) -> int:
         start = (args.start[0], args.start[1])
         if not world.grid.contains(*start):
             raise ConfigError(f"--start {list(start)} m is outside the area of world {world.name}")
-    if not (args.zenoh_connect or args.zenoh_listen or args.zenoh_config):
-        raise ConfigError("give --zenoh-connect, --zenoh-listen or --zenoh-config (no discovery is used)")
-    zmode: Mode | None = args.zenoh_mode or (
-        "router" if args.zenoh_listen else "client" if args.zenoh_connect else None
-    )
-    conf = zenoh_config(
-        zmode,
-        listen=args.zenoh_listen or None,
-        connect=args.zenoh_connect or None,
-        config_file=args.zenoh_config,
-    )
+    conf = zenoh_config_from_args(args)
+    zmode = zenoh_mode_from_args(args)
     settle = SettleConfig(alt_tol_m=None if args.no_altitude_check else 0.10)
 
     loop = asyncio.get_running_loop()
@@ -245,19 +236,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="telemetry: udpin:HOST:PORT (listen) or udpout:HOST:PORT (send HEARTBEATs there, read replies)",
     )
     r.add_argument("--target-system", type=int, default=None, help="MAVLink system id (default: first seen)")
-    r.add_argument(
-        "--zenoh-connect", action="append", default=[], metavar="ENDPOINT", help="e.g. tcp/127.0.0.1:7447"
-    )
-    r.add_argument(
-        "--zenoh-listen", action="append", default=[], metavar="ENDPOINT", help="e.g. tcp/127.0.0.1:7447"
-    )
-    r.add_argument(
-        "--zenoh-mode",
-        choices=["peer", "client", "router"],
-        default=None,
-        help="default: router with --zenoh-listen, else client",
-    )
-    r.add_argument("--zenoh-config", type=Path, default=None, help="zenoh JSON5 config file (TLS, ACL, ...)")
+    add_zenoh_args(r)
     r.add_argument("--vehicle-id", default="uav1")
     r.add_argument("--array", choices=["4x4", "10x10"], default="10x10")
     r.add_argument("--seed", type=int, default=0)

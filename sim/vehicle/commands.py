@@ -9,7 +9,8 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sim.vehicle import geo, px4_modes
+from planner.protocol import px4_modes
+from sim.vehicle import geo
 from sim.vehicle.flight import MavResult
 
 if TYPE_CHECKING:

@@ -6,7 +6,7 @@ import math
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from sim.vehicle import px4_modes
+from planner.protocol import px4_modes
 from sim.vehicle.params import OBL_HOLD
 
 

@@ -15,7 +15,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import IntEnum
 
-from sim.vehicle import dynamics, px4_modes
+from planner.protocol import px4_modes
+from planner.protocol.px4_modes import Px4Mode
+from sim.vehicle import dynamics
 from sim.vehicle.params import (
     OBL_ALTITUDE,
     OBL_DISARM,
@@ -27,7 +29,6 @@ from sim.vehicle.params import (
     OBL_TERMINATE,
     ParamStore,
 )
-from sim.vehicle.px4_modes import Px4Mode
 
 log = logging.getLogger("radarnav.sim")
 

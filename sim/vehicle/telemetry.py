@@ -10,7 +10,8 @@ from typing import TypeAlias
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sim.vehicle import geo, px4_modes
+from planner.protocol import px4_modes
+from sim.vehicle import geo
 from sim.vehicle.config import VehicleConfig
 from sim.vehicle.flight import Flight
 from sim.vehicle.params import MAV_PARAM_TYPE_INT32, Param, encode_value

@@ -20,7 +20,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sim.vehicle import px4_modes
+from planner.protocol import px4_modes
 from sim.vehicle.clock import SimClock
 from sim.vehicle.commands import GLOBAL_AMSL_FRAMES, GLOBAL_RELATIVE_FRAMES, Command, CommandDispatcher
 from sim.vehicle.config import VehicleConfig
@@ -215,7 +215,7 @@ class Vehicle:
 
     @property
     def mode_name(self) -> str:
-        """PX4 mode name (``"OFFBOARD"``, ``"AUTO.LOITER"``, ...; see :mod:`sim.vehicle.px4_modes`)."""
+        """PX4 mode name (``"OFFBOARD"``, ``"AUTO.LOITER"``, ...; see :mod:`planner.protocol.px4_modes`)."""
         return self.flight.mode_name
 
     @property
