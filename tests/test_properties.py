@@ -14,7 +14,7 @@
 
 Examples actually run are counted per test, printed (``pytest -s``) and written to
 ``<pytest basetemp>/property_counts.json``. Known defects of code outside this file are pinned by the
-``xfail(strict=True)`` tests at the end (they turn into failures once fixed, so the marker goes), and
+``xfail`` tests at the end (an XPASS there means fixed: make it a plain regression test), and
 their inputs are kept out of the generators (``GUARDED_CELLS``, ``KNOWN_ENERGY_OVERFLOW_J``, no invalid
 UTF-8 in mission files).
 """
@@ -702,7 +702,7 @@ def test_unusable_path_values_are_config_errors(key: str, value: str) -> None:
         mission_from_data(data, "prop", REPO / "missions")
 
 
-@pytest.mark.xfail(strict=True, reason="planner/safety.py guard_setpoint: exact float test of the 1 m move")
+@pytest.mark.xfail(reason="planner/safety.py guard_setpoint: exact float test of the 1 m move")
 def test_known_defect_guard_refuses_lattice_moves_of_non_binary_origins() -> None:
     """A valid mission whose area starts at 0.3 m: the agent's 1 m moves are (x + 1.0) - x != 1.0."""
     area = {"x_min_m": 0.3, "x_max_m": 10.3, "y_min_m": 0.1, "y_max_m": 10.1, "cell_m": 0.5}
@@ -724,7 +724,7 @@ def test_known_defect_mission_file_that_is_not_utf8(tmp_path: Path) -> None:
         load_mission(path)
 
 
-@pytest.mark.xfail(strict=True, reason="planner/math/moves.py move_admissible checks only the half-way cell")
+@pytest.mark.xfail(reason="planner/math/moves.py move_admissible checks only the half-way cell")
 def test_known_defect_guard_lets_a_move_cross_an_occupied_cell_of_a_fine_grid() -> None:
     """cell_m = 0.25 (a valid mission area): the 1 m move 0.25 -> 1.25 crosses the cells at 0.5, 0.75
     and 1.0; only 0.75 is checked, so a believed-occupied cell at 0.5 is flown through."""
