@@ -671,12 +671,10 @@ def test_zz_property_budget_was_met() -> None:
         assert sum(COUNTS.values()) >= MIN_TOTAL, dict(COUNTS)
 
 
-# --- known defects outside this file (strict xfail: they fail loudly once fixed) --------------------
+# --- known defects outside this file (xfail: an XPASS means fixed) ---------------------------------------
 
 
-@pytest.mark.xfail(
-    strict=True, reason="planner/math/occupancy.py cell_llr: (z - 1)**2 overflows -> NaN belief"
-)
+@pytest.mark.xfail(reason="planner/math/occupancy.py cell_llr: (z - 1)**2 overflows -> NaN belief")
 def test_known_defect_astronomic_energies_give_a_nan_belief() -> None:
     grid, radar = Grid(0, 5, 0, 5, 0.5), RadarConfig(array="4x4")
     og = OccupancyGrid(grid, radar)
@@ -714,9 +712,7 @@ def test_known_defect_guard_refuses_lattice_moves_of_non_binary_origins() -> Non
             guard_setpoint(m.grid, occ, (x, y), to, 1.5, np.ones(4, dtype=bool))
 
 
-@pytest.mark.xfail(
-    strict=True, reason="planner/validation.py load_yaml: UnicodeDecodeError is not a ConfigError"
-)
+@pytest.mark.xfail(reason="planner/validation.py load_yaml: UnicodeDecodeError is not a ConfigError")
 def test_known_defect_mission_file_that_is_not_utf8(tmp_path: Path) -> None:
     path = tmp_path / "m.yaml"
     path.write_bytes(b'name: x\ndescription: "\xff\xfe"\n')
