@@ -122,6 +122,21 @@ def test_mavlink_silence_holds_then_resumes(tmp_path: Path, seconds: int) -> Non
     assert ("heartbeat lost" in log) == (seconds > 3)
 
 
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_signal_holds_checkpoints_and_exits_0(tmp_path: Path, sig: signal.Signals) -> None:
+    with rig(tmp_path) as r:
+        d = r.daemon()
+        r.wait_steps(3, d)
+        d.send_signal(sig)
+        assert r.finish(d, 30) == 0, r.log()
+        summary = json.loads((r.out / "summary.json").read_text())
+        assert summary["status"] == "interrupted"
+        assert r.fault(kind="status")["mode"] == "AUTO.LOITER"
+        assert json.loads((r.out / "checkpoint.json").read_text())["agent"]["step"] == len(steps(r.out))
+        assert r.finish(r.daemon()) == 0, r.log()
+    r.assert_complete_and_offline()
+
+
 def test_vehicle_reboot_mid_mission_stops_then_resumes_on_restart(tmp_path: Path) -> None:
     with rig(tmp_path) as r:
         d = r.daemon()

@@ -199,19 +199,19 @@ class MavlinkLink:
         try:
             msgs = self._mav.parse_buffer(data) or []
         except Exception:  # a malformed datagram must never reach the state
-            self.counters.bad_frames += 1
+            self._reject("bad_frames", f"undecodable datagram from {addr}")
             return
         for msg in msgs:
             kind = msg.get_type()
             if kind == "BAD_DATA":
                 reason = str(getattr(msg, "reason", ""))
                 if "signature" in reason.lower():
-                    self.counters.unsigned_rejected += 1
+                    self._reject("unsigned_rejected", f"unsigned or badly signed frame from {addr}: {reason}")
                 else:
-                    self.counters.bad_frames += 1
+                    self._reject("bad_frames", f"bad frame from {addr}: {reason}")
                 continue
             if msg.get_srcSystem() != self.target_system:
-                self.counters.other_system += 1
+                self._reject("other_system", f"{kind} from system {msg.get_srcSystem()} ignored")
                 continue
             self.counters.frames_in += 1
             self._record(bytes(msg.get_msgbuf()))
@@ -219,6 +219,13 @@ class MavlinkLink:
                 self._peer = addr
             self._handle(msg)
         self._changed.set()
+
+    def _reject(self, counter: str, detail: str) -> None:
+        """Count a rejected input; log the first one of each kind and then every 100th."""
+        n = getattr(self.counters, counter) + 1
+        setattr(self.counters, counter, n)
+        if n == 1 or n % 100 == 0:
+            log.warning("mavlink input rejected (%s #%d): %s", counter, n, detail)
 
     def _handle(self, msg: Any) -> None:
         kind = msg.get_type()
