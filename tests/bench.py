@@ -7,7 +7,7 @@ import json
 import platform
 import sys
 
-SECTIONS = ["bench_estimator", "bench_policy", "bench_service"]
+SECTIONS = ["bench_estimator", "bench_policy", "bench_service", "bench_load"]
 
 
 def main() -> int:

@@ -558,7 +558,10 @@ def test_planner_link_counts_each_kind_of_rejection(tmp_path: Path) -> None:
 # --- known defects outside this file (xfail: XPASS means fixed, then drop the marker) ---------------
 
 
-@pytest.mark.xfail(reason="planner/service/mavlink_link.py: parser state carries over between datagrams")
+@pytest.mark.xfail(
+    raises=AssertionError,
+    reason="planner/service/mavlink_link.py: parser state carries over between datagrams",
+)
 def test_known_defect_link_valid_frame_after_a_truncated_datagram_is_lost(tmp_path: Path) -> None:
     with LinkRunner(None, tmp_path / "t.tlog") as runner:
         t = LinkTarget(runner, False)
@@ -568,7 +571,10 @@ def test_known_defect_link_valid_frame_after_a_truncated_datagram_is_lost(tmp_pa
         wait_for(lambda: runner.link.state.position_ned_m is not None, 2, "the frame after the truncated one")
 
 
-@pytest.mark.xfail(reason="pymavlink check_signature stores the stream timestamp before checking the hash")
+@pytest.mark.xfail(
+    raises=AssertionError,
+    reason="pymavlink check_signature stores the stream timestamp before checking the hash",
+)
 def test_known_defect_link_forged_frame_locks_out_the_genuine_vehicle(tmp_path: Path) -> None:
     with LinkRunner(KEY, tmp_path / "t.tlog") as runner:
         t = LinkTarget(runner, True)

@@ -674,7 +674,9 @@ def test_zz_property_budget_was_met() -> None:
 # --- known defects outside this file (xfail: an XPASS means fixed) ---------------------------------------
 
 
-@pytest.mark.xfail(reason="planner/math/occupancy.py cell_llr: (z - 1)**2 overflows -> NaN belief")
+@pytest.mark.xfail(
+    raises=AssertionError, reason="planner/math/occupancy.py cell_llr: (z - 1)**2 overflows -> NaN belief"
+)
 def test_known_defect_astronomic_energies_give_a_nan_belief() -> None:
     grid, radar = Grid(0, 5, 0, 5, 0.5), RadarConfig(array="4x4")
     og = OccupancyGrid(grid, radar)
@@ -700,7 +702,9 @@ def test_unusable_path_values_are_config_errors(key: str, value: str) -> None:
         mission_from_data(data, "prop", REPO / "missions")
 
 
-@pytest.mark.xfail(reason="planner/safety.py guard_setpoint: exact float test of the 1 m move")
+@pytest.mark.xfail(
+    raises=UnsafeSetpoint, reason="planner/safety.py guard_setpoint: exact float test of the 1 m move"
+)
 def test_known_defect_guard_refuses_lattice_moves_of_non_binary_origins() -> None:
     """A valid mission whose area starts at 0.3 m: the agent's 1 m moves are (x + 1.0) - x != 1.0."""
     area = {"x_min_m": 0.3, "x_max_m": 10.3, "y_min_m": 0.1, "y_max_m": 10.1, "cell_m": 0.5}
@@ -712,7 +716,10 @@ def test_known_defect_guard_refuses_lattice_moves_of_non_binary_origins() -> Non
             guard_setpoint(m.grid, occ, (x, y), to, 1.5, np.ones(4, dtype=bool))
 
 
-@pytest.mark.xfail(reason="planner/validation.py load_yaml: UnicodeDecodeError is not a ConfigError")
+@pytest.mark.xfail(
+    raises=UnicodeDecodeError,
+    reason="planner/validation.py load_yaml: UnicodeDecodeError is not a ConfigError",
+)
 def test_known_defect_mission_file_that_is_not_utf8(tmp_path: Path) -> None:
     path = tmp_path / "m.yaml"
     path.write_bytes(b'name: x\ndescription: "\xff\xfe"\n')
@@ -720,7 +727,9 @@ def test_known_defect_mission_file_that_is_not_utf8(tmp_path: Path) -> None:
         load_mission(path)
 
 
-@pytest.mark.xfail(reason="planner/math/moves.py move_admissible checks only the half-way cell")
+@pytest.mark.xfail(
+    raises=pytest.fail.Exception, reason="planner/math/moves.py move_admissible checks only the half-way cell"
+)
 def test_known_defect_guard_lets_a_move_cross_an_occupied_cell_of_a_fine_grid() -> None:
     """cell_m = 0.25 (a valid mission area): the 1 m move 0.25 -> 1.25 crosses the cells at 0.5, 0.75
     and 1.0; only 0.75 is checked, so a believed-occupied cell at 0.5 is flown through."""
