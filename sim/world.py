@@ -6,24 +6,12 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, field_validator, model_validator
 
 from planner.math.detector import LinkBudget
 from planner.math.grid import Grid
+from planner.mission import MissionArea as Area
 from planner.validation import load_model
-
-
-class Area(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-    x_min_m: float = 0.0
-    x_max_m: float = 10.0
-    y_min_m: float = 0.0
-    y_max_m: float = 10.0
-    cell_m: float = Field(0.5, gt=0)
-
-    def grid(self) -> Grid:
-        return Grid(self.x_min_m, self.x_max_m, self.y_min_m, self.y_max_m, self.cell_m)
 
 
 class Box(BaseModel):
