@@ -284,19 +284,30 @@ def test_sigkill_20_times_at_random_steps(tmp_path: Path) -> None:
     r.assert_complete_and_offline()
 
 
-def test_checkpoint_write_failure_holds_and_keeps_the_last_checkpoint(tmp_path: Path) -> None:
-    """Fault made on demand: the checkpoint's temporary file name is taken by a directory (EISDIR)."""
+@pytest.mark.parametrize("fault", ["disk_full", "not_writable"])
+def test_checkpoint_write_failure_holds_and_keeps_the_last_checkpoint(tmp_path: Path, fault: str) -> None:
+    """Faults made on demand at checkpoint time: ``disk_full`` - the temporary file is a symlink to
+    /dev/full, so the kernel answers ENOSPC; ``not_writable`` - its name is taken by a directory
+    (EISDIR; works as root, where a read-only chmod would not stop the write)."""
     with rig(tmp_path) as r:
         d = r.daemon()
         r.wait_steps(3, d)
         blocker = r.out / ".checkpoint.json.tmp"
-        blocker.mkdir()
+        while True:  # the daemon's own temporary file may exist for an instant
+            try:
+                blocker.symlink_to("/dev/full") if fault == "disk_full" else blocker.mkdir()
+                break
+            except FileExistsError:
+                time.sleep(0.001)
         assert r.finish(d) == EXIT_ABORTED
-        assert "cannot write" in r.log()
+        log = r.log()
+        assert "cannot write" in log and ("No space left" in log or fault != "disk_full")
         assert r.fault(kind="status")["mode"] == "AUTO.LOITER"
         saved = json.loads((r.out / "checkpoint.json").read_text())  # still a valid checkpoint
         assert saved["agent"]["step"] >= 3
-        blocker.rmdir()
+        if blocker.is_dir():
+            blocker.rmdir()
+        blocker.unlink(missing_ok=True)
         assert r.finish(r.daemon()) == 0, r.log()
     r.assert_complete_and_offline()
 
