@@ -15,5 +15,7 @@ def test_tls_acl_example_passes_through_with_scouting_off() -> None:
     assert json.loads(conf.get_json("transport/link/tls/enable_mtls")) is True
     assert json.loads(conf.get_json("access_control/enabled")) is True
     assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
-    override = zenoh_config(None, connect=["tls/127.0.0.1:7448"], config_file=ROOT / "docs" / "zenoh-tls.json5")
+    override = zenoh_config(
+        None, connect=["tls/127.0.0.1:7448"], config_file=ROOT / "docs" / "zenoh-tls.json5"
+    )
     assert json.loads(override.get_json("connect/endpoints")) == ["tls/127.0.0.1:7448"]
