@@ -12,8 +12,7 @@
     other system ids: no crash, no change of ``VehicleState`` or of the reply address, rejections counted.
 
 Inputs fuzzed are counted, printed (``pytest -s``) and written to ``<basetemp>/fuzz_counts.json``.
-Defects found in code outside this file are pinned by the ``xfail`` tests at the end; the generators
-keep their inputs out of the fuzz loops (see ``FORGED_LINK_IDS``).
+Defects this fuzzing found in the planner's link are kept fixed by the regression tests at the end.
 """
 
 from __future__ import annotations
@@ -65,10 +64,9 @@ COUNTS: Counter[str] = Counter()
 KEY = bytes(range(1, 33))
 WRONG_KEY = bytes(range(101, 133))
 SIGNING_EPOCH = 1420070400
-#: Forged (wrong-key) frames to the planner's link use these signing link ids, not the genuine sender's
-#: 0: on the genuine stream one forged frame locks the vehicle out (see
-#: ``test_known_defect_link_forged_frame_locks_out_the_genuine_vehicle``).
-FORGED_LINK_IDS = (1, 7, 255)
+#: Forged (wrong-key) frames to the planner's link use these signing link ids, the genuine sender's 0
+#: included (see ``test_regression_link_forged_frame_does_not_lock_out_the_genuine_vehicle``).
+FORGED_LINK_IDS = (0, 1, 7, 255)
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -555,14 +553,10 @@ def test_planner_link_counts_each_kind_of_rejection(tmp_path: Path) -> None:
         COUNTS["planner_link_signed"] += 4
 
 
-# --- known defects outside this file (xfail: XPASS means fixed, then drop the marker) ---------------
+# --- regression tests: the link defects this fuzzing found (fixed in planner/protocol/mavlink_signing.py)
 
 
-@pytest.mark.xfail(
-    raises=AssertionError,
-    reason="planner/service/mavlink_link.py: parser state carries over between datagrams",
-)
-def test_known_defect_link_valid_frame_after_a_truncated_datagram_is_lost(tmp_path: Path) -> None:
+def test_regression_link_valid_frame_after_a_truncated_datagram_is_kept(tmp_path: Path) -> None:
     with LinkRunner(None, tmp_path / "t.tlog") as runner:
         t = LinkTarget(runner, False)
         send_all(runner.port, [t.genuine.frame(hostile_telemetry()[1])[:10]])
@@ -571,11 +565,7 @@ def test_known_defect_link_valid_frame_after_a_truncated_datagram_is_lost(tmp_pa
         wait_for(lambda: runner.link.state.position_ned_m is not None, 2, "the frame after the truncated one")
 
 
-@pytest.mark.xfail(
-    raises=AssertionError,
-    reason="pymavlink check_signature stores the stream timestamp before checking the hash",
-)
-def test_known_defect_link_forged_frame_locks_out_the_genuine_vehicle(tmp_path: Path) -> None:
+def test_regression_link_forged_frame_does_not_lock_out_the_genuine_vehicle(tmp_path: Path) -> None:
     with LinkRunner(KEY, tmp_path / "t.tlog") as runner:
         t = LinkTarget(runner, True)
         forger = Framer(1, 1, WRONG_KEY, link_id=0)  # the genuine sender's stream
@@ -586,10 +576,7 @@ def test_known_defect_link_forged_frame_locks_out_the_genuine_vehicle(tmp_path: 
         wait_for(lambda: runner.link.state.position_ned_m is not None, 2, "genuine telemetry after a forgery")
 
 
-@pytest.mark.xfail(
-    reason="planner/service/mavlink_link.py: any accepted frame (also unsigned HEARTBEAT) moves _peer"
-)
-def test_known_defect_link_unsigned_heartbeat_redirects_the_setpoint_stream(tmp_path: Path) -> None:
+def test_regression_link_unsigned_heartbeat_does_not_redirect_the_setpoint_stream(tmp_path: Path) -> None:
     with LinkRunner(KEY, tmp_path / "t.tlog") as runner:
         t = LinkTarget(runner, True)
         t.send_genuine(telemetry(x=1.0))

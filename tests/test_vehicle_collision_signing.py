@@ -11,8 +11,8 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from planner.protocol.mavlink_signing import signing_timestamp_now
 from sim.vehicle import VehicleConfig
-from sim.vehicle.link import signing_timestamp_now
 from tests.vehicle_helpers import (
     SetpointStreamer,
     VehicleRunner,

@@ -26,6 +26,7 @@ from typing import IO, Any
 from pymavlink.dialects.v20 import common as mavlink2
 
 from planner.protocol import px4_modes
+from planner.protocol.mavlink_signing import parse_datagram, setup_signing
 
 log = logging.getLogger("radarnav.mavlink")
 
@@ -36,7 +37,6 @@ MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 POSITION_YAW_TYPE_MASK = 0x9F8  # position + yaw (INTERFACES.md §2)
 TELEMETRY_GAP_S = 1.5  # no HEARTBEAT for this long (PX4 sends 1 Hz) counts as a link gap
-UNSIGNED_ALLOWED = {mavlink2.MAVLINK_MSG_ID_HEARTBEAT, mavlink2.MAVLINK_MSG_ID_RADIO_STATUS}
 
 
 class LinkError(RuntimeError):
@@ -143,12 +143,7 @@ class MavlinkLink:
     def _setup_signing(self, key: bytes) -> None:
         if len(key) != 32:
             raise LinkError(f"signing key has {len(key)} bytes, expected 32")
-        s = self._mav.signing
-        s.secret_key = key
-        s.sign_outgoing = True
-        s.link_id = 0
-        s.timestamp = int((time.time() - 1420070400) * 100_000)
-        s.allow_unsigned_callback = lambda _mav, msg_id: msg_id in UNSIGNED_ALLOWED
+        setup_signing(self._mav, key)
 
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
@@ -197,7 +192,7 @@ class MavlinkLink:
 
     def _on_datagram(self, data: bytes, addr: tuple[str, int]) -> None:
         try:
-            msgs = self._mav.parse_buffer(data) or []
+            msgs = parse_datagram(self._mav, data)
         except Exception:  # a malformed datagram must never reach the state
             self._reject("bad_frames", f"undecodable datagram from {addr}")
             return
@@ -213,10 +208,13 @@ class MavlinkLink:
             if msg.get_srcSystem() != self.target_system:
                 self._reject("other_system", f"{kind} from system {msg.get_srcSystem()} ignored")
                 continue
+            if msg.get_msgbuf()[:1] != b"\xfd":
+                self._reject("bad_frames", f"MAVLink 1 {kind} from {addr} ignored")
+                continue
             self.counters.frames_in += 1
             self._record(bytes(msg.get_msgbuf()))
-            if self.endpoint.mode == "udpin":
-                self._peer = addr
+            if self.endpoint.mode == "udpin" and (self._mav.signing.secret_key is None or msg.get_signed()):
+                self._peer = addr  # with signing, only a signed frame may move where setpoints go
             self._handle(msg)
         self._changed.set()
 

@@ -9,8 +9,6 @@ valid signature are rejected, except the message types PX4 also lets through uns
 from __future__ import annotations
 
 import asyncio
-import hashlib
-import hmac
 import logging
 import time
 from collections.abc import Callable
@@ -18,29 +16,19 @@ from typing import cast
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from planner.protocol.mavlink_signing import (
+    UNSIGNED_ALLOWED,
+    parse_datagram,
+    setup_signing,
+)
+
 log = logging.getLogger("radarnav.sim")
 
 Address = tuple[str, int]
 MessageHandler = Callable[[mavlink.MAVLink_message, Address], None]
 
-UNSIGNED_ALLOWED = frozenset(
-    {
-        mavlink.MAVLINK_MSG_ID_HEARTBEAT,
-        mavlink.MAVLINK_MSG_ID_RADIO_STATUS,
-        mavlink.MAVLINK_MSG_ID_ADSB_VEHICLE,
-        mavlink.MAVLINK_MSG_ID_COLLISION,
-    }
-)
-"""Message ids PX4 accepts without a valid signature when signing is enabled."""
-
-SIGNING_EPOCH_UNIX_S = 1420070400  # 2015-01-01, the MAVLink signing timestamp epoch
 PEER_TIMEOUT_S = 10.0
 MAX_PEERS = 8
-
-
-def signing_timestamp_now() -> int:
-    """Current MAVLink signing timestamp (10 microsecond units since 2015-01-01)."""
-    return int(max(0.0, time.time() - SIGNING_EPOCH_UNIX_S) * 100_000)
 
 
 class LinkCounters:
@@ -81,32 +69,7 @@ class MavlinkUdpLink(asyncio.DatagramProtocol):
             self._setup_signing(signing_key, signing_link_id)
 
     def _setup_signing(self, key: bytes, link_id: int) -> None:
-        signing = self.mav.signing
-        signing.secret_key = key
-        signing.sign_outgoing = True
-        signing.link_id = link_id
-        signing.timestamp = signing_timestamp_now()
-        signing.allow_unsigned_callback = lambda _mav, msg_id: msg_id in UNSIGNED_ALLOWED
-        self.mav.check_signature = self._check_signature  # type: ignore[method-assign]
-
-    def _check_signature(self, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
-        """Signature first, then the replay check (pymavlink's order would let a forged frame
-        advance a stream's timestamp and lock its real sender out)."""
-        signing = self.mav.signing
-        assert signing.secret_key is not None
-        digest = hashlib.sha256(signing.secret_key + bytes(msgbuf[:-6])).digest()[:6]
-        if not hmac.compare_digest(digest, bytes(msgbuf[-6:])):
-            return False
-        timestamp = int.from_bytes(bytes(msgbuf[-12:-6]), "little")
-        stream = (msgbuf[-13], src_system, src_component)
-        last = signing.stream_timestamps.get(stream)
-        if last is not None and timestamp <= last:
-            return False  # replayed or reordered
-        if last is None and timestamp + 60 * 100_000 < signing.timestamp:
-            return False  # new stream more than a minute in the past
-        signing.stream_timestamps[stream] = timestamp
-        signing.timestamp = max(signing.timestamp, timestamp)
-        return True
+        setup_signing(self.mav, key, link_id)
 
     @property
     def signing_enabled(self) -> bool:
@@ -143,28 +106,17 @@ class MavlinkUdpLink(asyncio.DatagramProtocol):
 
     # ------------------------------------------------------------------ parsing
 
-    def _reset_parser(self) -> None:
-        mav = self.mav
-        mav.buf = bytearray()
-        mav.buf_index = 0
-        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
-        mav.have_prefix_error = False
-
     def parse_datagram(self, data: bytes) -> list[mavlink.MAVLink_message]:
         """All acceptable messages in ``data``; everything else is counted and dropped."""
-        self._reset_parser()
         accepted: list[mavlink.MAVLink_message] = []
         try:
-            msg = self.mav.parse_char(data)
-            for _ in range(len(data) + 1):
-                if msg is None:
-                    break
-                self._classify(msg, accepted)
-                msg = self.mav.parse_char(b"")
+            msgs = parse_datagram(self.mav, data)
         except Exception as exc:  # pymavlink raises more than MAVError on hostile input
             self.counters.bad_frames += 1
             log.debug("unparsable datagram (%d bytes): %s", len(data), exc)
-        self._reset_parser()
+            return accepted
+        for msg in msgs:
+            self._classify(msg, accepted)
         return accepted
 
     def _classify(self, msg: mavlink.MAVLink_message, accepted: list[mavlink.MAVLink_message]) -> None:
