@@ -50,9 +50,11 @@ def guard_setpoint(
     x, y = to_m
     if not (math.isfinite(x) and math.isfinite(y) and grid.contains(x, y)):
         raise UnsafeSetpoint(f"setpoint ({x}, {y}) m outside the geofence")
-    dx, dy = x - from_m[0], y - from_m[1]
+    dx, dy = round(x - from_m[0], 6), round(y - from_m[1], 6)  # lattice arithmetic, not float identity
     if dx == 0.0 and dy == 0.0:
-        return SafeSetpoint(x, y, altitude_m)
+        if not grid.contains(*from_m):
+            raise UnsafeSetpoint(f"hold point ({from_m[0]}, {from_m[1]}) m outside the geofence")
+        return SafeSetpoint(from_m[0], from_m[1], altitude_m)
     moves = action_set(hover=False)
     if (dx, dy) not in moves:
         raise UnsafeSetpoint(

@@ -92,9 +92,9 @@ def deep_size(obj: Any, seen: set[int] | None = None) -> int:
 
 def cache_bytes(agent: Any, sensors: Any) -> dict[str, int]:
     return {
-        "reward_model_positions": deep_size(agent.model._cache),
-        "belief_footprints": deep_size(agent.belief._fp_cache),
-        "sensor_footprints": deep_size(sensors._fp),
+        "reward_model_positions": deep_size(agent.model._cache.as_dict()),
+        "belief_footprints": deep_size(agent.belief._fp_cache.as_dict()),
+        "sensor_footprints": deep_size(sensors._fp.as_dict()),
     }
 
 

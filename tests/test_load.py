@@ -2,9 +2,9 @@
 
 Offline (the ``run_episode`` loop with ``tracemalloc`` probes at step 100 and step 500): no collision,
 never outside the area, and the memory growth from step 100 to 500 is the step log plus the per-position
-geometry caches, within ``TOL_MB``. The caches themselves grow with the number of distinct positions the
-planner has evaluated, not only with the belief and the log: pinned by the xfail test below (issue 6
-asks for growth bounded by belief + log), with the measured figure in ``load_results.json``.
+geometry caches, within ``TOL_MB``. The caches are bounded (least recently used positions go first), so
+past their bound the growth is the step log only (issue 6: growth bounded by belief + log); the measured
+figure is in ``load_results.json``.
 
 Live (``radarnav replay --speedup 20`` as a subprocess, ~1 min): the mission completes, the setpoint
 stream recorded in the daemon's ``mission.tlog`` keeps its rate (>= 90 % of ``setpoint_rate_hz``, no gap
@@ -78,12 +78,7 @@ def test_offline_500_steps_safe_and_memory_is_log_plus_geometry_caches(offline: 
     assert offline["mean_step_s"] < 0.2
 
 
-@pytest.mark.xfail(
-    raises=AssertionError,
-    reason="per-position caches (planner/policy/rewards.py RewardModel._cache, "
-    "planner/math/occupancy.py OccupancyGrid._fp_cache) grow with the area flown",
-)
-def test_known_defect_memory_growth_bounded_by_belief_and_log(offline: dict[str, Any]) -> None:
+def test_regression_memory_growth_bounded_by_belief_and_log(offline: dict[str, Any]) -> None:
     assert offline["growth_mb"] <= offline["log_growth_mb"] + TOL_MB, offline
 
 

@@ -13,10 +13,8 @@
     (recursive dicts / lists / scalars, mutations of a valid mission, raw text through a file).
 
 Examples actually run are counted per test, printed (``pytest -s``) and written to
-``<pytest basetemp>/property_counts.json``. Known defects of code outside this file are pinned by the
-``xfail`` tests at the end (an XPASS there means fixed: make it a plain regression test), and
-their inputs are kept out of the generators (``GUARDED_CELLS``, ``KNOWN_ENERGY_OVERFLOW_J``, no invalid
-UTF-8 in mission files).
+``<pytest basetemp>/property_counts.json``. The defects these generators found in other modules are
+fixed and kept fixed by the regression tests at the end.
 """
 
 from __future__ import annotations
@@ -38,7 +36,7 @@ from hypothesis import strategies as st
 from planner.agent import Agent
 from planner.math.grid import Grid
 from planner.math.moves import ACTIONS, move_admissible
-from planner.math.occupancy import OccupancyGrid, Scan, ScanError
+from planner.math.occupancy import MAX_ENERGY_J, OccupancyGrid, Scan, ScanError
 from planner.math.radar import Pose, RadarConfig
 from planner.mission import Mission, load_mission, mission_from_data
 from planner.safety import SafeSetpoint, UnsafeSetpoint, guard_setpoint
@@ -90,11 +88,9 @@ def count(name: str) -> None:
 # --- strategies: grids, beliefs, missions ---------------------------------------------------------
 
 
-#: Cell sizes the guard handles. With cells smaller than 0.5 m a 1 m move crosses more than one
-#: intermediate cell and ``planner.math.moves.move_admissible`` checks only the half-way one (known
-#: defect, pinned by ``test_known_defect_guard_lets_a_move_cross_an_occupied_cell_of_a_fine_grid``).
-GUARDED_CELLS = (0.5, 0.5, 1.0)
+#: Cell sizes of the generated areas (a 1 m move crosses 3 intermediate cells of 0.25 m).
 ALL_CELLS = (0.5, 0.5, 1.0, 0.25)
+GUARDED_CELLS = ALL_CELLS
 
 
 @st.composite
@@ -227,15 +223,15 @@ def decision_cases(draw: st.DrawFn) -> tuple[Mission, int, dict[str, Any], np.nd
 
 
 def cells_on_move(grid: Grid, frm: tuple[float, float], to: tuple[float, float]) -> list[tuple[int, int]]:
-    """Independent oracle: every cell whose centre lies on the segment ``frm -> to`` after ``frm``,
-    plus the cells containing the half-way point and the end point."""
+    """Independent oracle: every cell whose centre lies on the segment ``frm -> to`` after ``frm``
+    (for 0.5 m cells: the half-way cell and the destination). With 1 m cells the half-way point is on
+    the border of the origin's own cell, which a move does not need to be free."""
     n = max(1, round(math.dist(frm, to) / grid.cell_m))
     out = set()
     for k in range(1, n + 1):
         t = k / n
         x, y = frm[0] + t * (to[0] - frm[0]), frm[1] + t * (to[1] - frm[1])
         out.add(grid.index(x, y))
-    out.add(grid.index((frm[0] + to[0]) / 2, (frm[1] + to[1]) / 2))
     return sorted(out)
 
 
@@ -252,7 +248,7 @@ def check_setpoint(
     assert 0.0 < sp.altitude_m <= max_alt
     if (sp.x_m, sp.y_m) == frm:
         return
-    dx, dy = sp.x_m - frm[0], sp.y_m - frm[1]
+    dx, dy = round(sp.x_m - frm[0], 6), round(sp.y_m - frm[1], 6)
     assert math.isclose(abs(dx) + abs(dy), 1.0) and (dx == 0 or dy == 0), f"not a lattice move: {dx}, {dy}"
     for ij in cells_on_move(grid, frm, (sp.x_m, sp.y_m)):
         assert not occupied[ij], f"move {frm} -> {sp} enters or crosses believed-occupied cell {ij}"
@@ -425,16 +421,13 @@ def test_guarded_live_loop_never_flies_into_belief_or_truth(case: tuple[Mission,
 
 # --- (b) the estimator ----------------------------------------------------------------------------
 
-#: Energies at or above this overflow ``(z - 1)**2`` in ``cell_llr`` (z = e / E_n, E_n ~ 3e-18 J):
-#: a known defect pinned by ``test_known_defect_astronomic_energies_give_a_nan_belief``.
-KNOWN_ENERGY_OVERFLOW_J = 1e120
+#: The largest bin energy ``validate_scan`` accepts (larger ones are rejected as corrupt).
+KNOWN_ENERGY_OVERFLOW_J = MAX_ENERGY_J
 
 energies = st.one_of(
     st.floats(0.0, 1e-12),  # around the noise energy E_n ~ 3e-18 J
     st.floats(0.0, KNOWN_ENERGY_OVERFLOW_J),
-    st.sampled_from(
-        [0.0, 5e-324, 2.2e-308, 1e-300, 3.4e-18, 1e-9, 1.0, 1e50, 1e100, KNOWN_ENERGY_OVERFLOW_J]
-    ),
+    st.sampled_from([0.0, 5e-324, 2.2e-308, 1e-300, 3.4e-18, 1e-9, 1e-3, KNOWN_ENERGY_OVERFLOW_J]),
 )
 
 
@@ -671,13 +664,10 @@ def test_zz_property_budget_was_met() -> None:
         assert sum(COUNTS.values()) >= MIN_TOTAL, dict(COUNTS)
 
 
-# --- known defects outside this file (xfail: an XPASS means fixed) ---------------------------------------
+# --- regression tests for the defects these generators found (all fixed) ---------------------------------
 
 
-@pytest.mark.xfail(
-    raises=AssertionError, reason="planner/math/occupancy.py cell_llr: (z - 1)**2 overflows -> NaN belief"
-)
-def test_known_defect_astronomic_energies_give_a_nan_belief() -> None:
+def test_regression_astronomic_energies_give_a_nan_belief() -> None:
     grid, radar = Grid(0, 5, 0, 5, 0.5), RadarConfig(array="4x4")
     og = OccupancyGrid(grid, radar)
     e = np.full((radar.n_directions, radar.n_bins), 1e150)  # finite, non-negative: passes validate_scan
@@ -702,10 +692,7 @@ def test_unusable_path_values_are_config_errors(key: str, value: str) -> None:
         mission_from_data(data, "prop", REPO / "missions")
 
 
-@pytest.mark.xfail(
-    raises=UnsafeSetpoint, reason="planner/safety.py guard_setpoint: exact float test of the 1 m move"
-)
-def test_known_defect_guard_refuses_lattice_moves_of_non_binary_origins() -> None:
+def test_regression_guard_refuses_lattice_moves_of_non_binary_origins() -> None:
     """A valid mission whose area starts at 0.3 m: the agent's 1 m moves are (x + 1.0) - x != 1.0."""
     area = {"x_min_m": 0.3, "x_max_m": 10.3, "y_min_m": 0.1, "y_max_m": 10.1, "cell_m": 0.5}
     m = validate_model(Mission, {"name": "p", "area": area, "start_m": [1.3, 4.6]}, "p")
@@ -716,21 +703,14 @@ def test_known_defect_guard_refuses_lattice_moves_of_non_binary_origins() -> Non
             guard_setpoint(m.grid, occ, (x, y), to, 1.5, np.ones(4, dtype=bool))
 
 
-@pytest.mark.xfail(
-    raises=UnicodeDecodeError,
-    reason="planner/validation.py load_yaml: UnicodeDecodeError is not a ConfigError",
-)
-def test_known_defect_mission_file_that_is_not_utf8(tmp_path: Path) -> None:
+def test_regression_mission_file_that_is_not_utf8(tmp_path: Path) -> None:
     path = tmp_path / "m.yaml"
     path.write_bytes(b'name: x\ndescription: "\xff\xfe"\n')
     with pytest.raises(ConfigError):
         load_mission(path)
 
 
-@pytest.mark.xfail(
-    raises=pytest.fail.Exception, reason="planner/math/moves.py move_admissible checks only the half-way cell"
-)
-def test_known_defect_guard_lets_a_move_cross_an_occupied_cell_of_a_fine_grid() -> None:
+def test_regression_guard_lets_a_move_cross_an_occupied_cell_of_a_fine_grid() -> None:
     """cell_m = 0.25 (a valid mission area): the 1 m move 0.25 -> 1.25 crosses the cells at 0.5, 0.75
     and 1.0; only 0.75 is checked, so a believed-occupied cell at 0.5 is flown through."""
     grid = Grid(0.0, 0.5, 0.0, 1.25, 0.25)

@@ -1,7 +1,7 @@
 """Action set and collision mask (MODEL.md E.1): moves of exactly 1 m along +-x, +-y (hover optional).
 
-A move is admissible iff its destination lies inside the geofence and both the destination cell
-and the intermediate cell it passes (half-way along the move) are free in the given map. This is
+A move is admissible iff its destination lies inside the geofence and the destination cell and
+every cell it passes on the way (half-way, for 0.5 m cells) are free in the given map. This is
 the single place where that rule lives; the planner's setpoint guard and the simulated proximity
 sensor both call it.
 """
@@ -33,9 +33,21 @@ def cell_free(grid: Grid, occupied: np.ndarray, x_m: float, y_m: float) -> bool:
 def move_admissible(
     grid: Grid, occupied: np.ndarray, x_m: float, y_m: float, dx_m: float, dy_m: float
 ) -> bool:
-    """Destination and intermediate cell free and inside the area (E.1). Hover needs a free cell."""
-    dest_ok = cell_free(grid, occupied, x_m + dx_m, y_m + dy_m)
-    return dest_ok and cell_free(grid, occupied, x_m + dx_m / 2.0, y_m + dy_m / 2.0)
+    """Destination and every cell passed on the way free and inside the area (E.1).
+
+    With 0.5 m cells that is the destination and the intermediate cell half-way (the paper's rule);
+    with finer cells every cell centre along the move is checked. Hover needs a free cell.
+    """
+    for f in passed_fractions(grid.cell_m, dx_m, dy_m):
+        if not cell_free(grid, occupied, x_m + f * dx_m, y_m + f * dy_m):
+            return False
+    return True
+
+
+def passed_fractions(cell_m: float, dx_m: float, dy_m: float) -> np.ndarray:
+    """Fractions of a move at which it passes a cell centre, ending with 1 (the destination)."""
+    n = max(1, int(round(max(abs(dx_m), abs(dy_m)) / cell_m)))
+    return np.arange(1, n + 1) / n
 
 
 def admissible_mask(

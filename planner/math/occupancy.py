@@ -13,12 +13,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.math.cache import LruCache
 from planner.math.entropy import binary_entropy, sigmoid
 from planner.math.grid import Grid
 from planner.math.los import visible_cells
 from planner.math.radar import Footprint, Pose, RadarConfig, footprint
 
 CLAMP_DEFAULT = math.log(0.999 / 0.001)
+#: Upper bound of a plausible bin energy (the radar transmits ~1e-7 J per scan); far above it the
+#: quadratic terms of the LLR overflow, so larger values are rejected as corrupt.
+MAX_ENERGY_J = 1.0
+FOOTPRINT_CACHE_ENTRIES = 64
 
 
 class ScanError(ValueError):
@@ -49,6 +54,9 @@ def validate_scan(scan: Scan, radar: RadarConfig, grid: Grid) -> np.ndarray:
     if (e < 0).any():
         b, s = np.argwhere(e < 0)[0]
         raise ScanError(f"scan energy e[{b}, {s}] = {e[b, s]} J is negative")
+    if (e > MAX_ENERGY_J).any():
+        b, s = np.argwhere(e > MAX_ENERGY_J)[0]
+        raise ScanError(f"scan energy e[{b}, {s}] = {e[b, s]} J exceeds {MAX_ENERGY_J} J: not a radar echo")
     p = scan.pose
     if not (math.isfinite(p.x_m) and math.isfinite(p.y_m) and math.isfinite(p.yaw_rad)):
         raise ScanError(f"scan pose {p} is not finite")
@@ -89,7 +97,7 @@ class OccupancyGrid:
         self.paper_form = paper_form
         self.logodds = np.zeros(grid.shape)
         self.observed = np.zeros(grid.shape, dtype=bool)
-        self._fp_cache: dict[tuple[float, float, float], Footprint] = {}
+        self._fp_cache: LruCache[tuple[float, float, float], Footprint] = LruCache(FOOTPRINT_CACHE_ENTRIES)
 
     def footprint(self, pose: Pose) -> Footprint:
         """Cached geometry of a scan position (yaw only matters for the ``front`` steering option)."""
@@ -98,7 +106,7 @@ class OccupancyGrid:
         fp = self._fp_cache.get(key)
         if fp is None:
             fp = footprint(self.radar, self.grid, Pose(pose.x_m, pose.y_m, yaw))
-            self._fp_cache[key] = fp
+            self._fp_cache.put(key, fp)
         return fp
 
     def update(self, scan: Scan) -> np.ndarray:

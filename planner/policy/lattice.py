@@ -14,7 +14,7 @@ from functools import lru_cache
 import numpy as np
 
 from planner.math.grid import Grid
-from planner.math.moves import STEP_M, action_set
+from planner.math.moves import STEP_M, action_set, passed_fractions
 
 #: Index of the "stay" action (hover, or the fallback when no move is admissible).
 HOVER_INDEX = 4
@@ -78,14 +78,15 @@ def cell_free(grid: Grid, occupied_flat: np.ndarray, xs: np.ndarray, ys: np.ndar
 def admissible(
     grid: Grid, occupied: np.ndarray, xs: np.ndarray, ys: np.ndarray, hover: bool = False
 ) -> np.ndarray:
-    """(P, A) mask: move a from (xs[p], ys[p]) keeps destination and half-way cell free and inside."""
+    """(P, A) mask: move a from (xs[p], ys[p]) keeps the destination and every cell passed free and
+    inside (vectorised ``planner.math.moves.move_admissible``)."""
     occ = np.asarray(occupied, dtype=bool).ravel()
     d = np.array(action_set(hover), dtype=float)
     dx, dy = d[:, 0][None, :], d[:, 1][None, :]
     x, y = np.asarray(xs, dtype=float)[:, None], np.asarray(ys, dtype=float)[:, None]
-    dest = cell_free(grid, occ, x + dx, y + dy)
-    mid = cell_free(grid, occ, x + dx / 2.0, y + dy / 2.0)
-    out: np.ndarray = dest & mid
+    out: np.ndarray = np.ones(np.broadcast_shapes(x.shape, dx.shape), dtype=bool)
+    for f in passed_fractions(grid.cell_m, 1.0, 0.0):
+        out &= cell_free(grid, occ, x + f * dx, y + f * dy)
     return out
 
 

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.math.cache import LruCache
 from planner.math.detector import LinkBudget, detection_probability, threshold
 from planner.math.entropy import entropy_of_logodds, sigmoid
 from planner.math.grid import Grid
@@ -103,6 +104,9 @@ def split_parts(
     return cells[strong], cells[weak], mu1[weak], mu0[weak]
 
 
+POSITION_CACHE_ENTRIES = 256
+
+
 class RewardModel:
     """Per-mission reward model with its per-position caches; never sees the true world."""
 
@@ -135,7 +139,8 @@ class RewardModel:
         self.pd_blocked = float(detection_probability(0.0, self.xi, link.n_samples))
         self.e_clamp = float(entropy_of_logodds(self.clamp))
         self._onehot = np.eye(radar.n_bins)
-        self._cache: dict[tuple[float, float], PositionData] = {}
+        # bounded: one look-ahead of depth 8 touches 145 positions; older ones are recomputed if needed
+        self._cache: LruCache[tuple[float, float], PositionData] = LruCache(POSITION_CACHE_ENTRIES)
 
     # --- per-position cache ---------------------------------------------------------------
     def position(self, x_m: float, y_m: float) -> PositionData:
@@ -143,7 +148,7 @@ class RewardModel:
         pd = self._cache.get(key)
         if pd is None:
             pd = self._compute_position(x_m, y_m)
-            self._cache[key] = pd
+            self._cache.put(key, pd)
         return pd
 
     def _compute_position(self, x_m: float, y_m: float) -> PositionData:
