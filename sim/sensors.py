@@ -9,13 +9,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.math.cache import LruCache
 from planner.math.detector import simulate_statistic
 from planner.math.grid import Grid
 from planner.math.los import los_clear, visible_cells
 from planner.math.moves import admissible_mask
-from planner.math.occupancy import FOOTPRINT_CACHE_ENTRIES, Scan
-from planner.math.radar import Footprint, Pose, RadarConfig, footprint, mean_bin_snr, simulate_energy
+from planner.math.occupancy import Scan
+from planner.math.radar import FootprintCache, Pose, RadarConfig, mean_bin_snr, simulate_energy
 from sim.world import World
 
 STREAM_RADAR = 1
@@ -46,20 +45,11 @@ class WorldSensors:
         self.grid: Grid = world.grid
         self.truth = world.occupancy()
         self._truth_flat = self.truth.ravel()
-        self._fp: LruCache[tuple[float, float, float], Footprint] = LruCache(FOOTPRINT_CACHE_ENTRIES)
-
-    def _footprint(self, pose: Pose) -> Footprint:
-        yaw = pose.yaw_rad if self.radar.steering == "front" else 0.0
-        key = (round(pose.x_m, 6), round(pose.y_m, 6), round(yaw, 6))
-        fp = self._fp.get(key)
-        if fp is None:
-            fp = footprint(self.radar, self.grid, Pose(pose.x_m, pose.y_m, yaw))
-            self._fp.put(key, fp)
-        return fp
+        self._fp = FootprintCache(radar, self.grid)
 
     def mean_snr(self, pose: Pose) -> np.ndarray:
         """X_bs of the true map at ``pose`` (with the occlusion option, only visible scatterers)."""
-        fp = self._footprint(pose)
+        fp = self._fp.get(pose)
         occupied = self._truth_flat
         if self.radar.occlusion:
             vis = visible_cells(self.grid, self.truth, (pose.x_m, pose.y_m), fp.cells)

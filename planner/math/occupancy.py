@@ -13,17 +13,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.math.cache import LruCache
 from planner.math.entropy import binary_entropy, sigmoid
 from planner.math.grid import Grid
 from planner.math.los import visible_cells
-from planner.math.radar import Footprint, Pose, RadarConfig, footprint
+from planner.math.radar import Footprint, FootprintCache, Pose, RadarConfig
 
 CLAMP_DEFAULT = math.log(0.999 / 0.001)
 #: Upper bound of a plausible bin energy (the radar transmits ~1e-7 J per scan); far above it the
 #: quadratic terms of the LLR overflow, so larger values are rejected as corrupt.
 MAX_ENERGY_J = 1.0
-FOOTPRINT_CACHE_ENTRIES = 64
 
 
 class ScanError(ValueError):
@@ -97,17 +95,11 @@ class OccupancyGrid:
         self.paper_form = paper_form
         self.logodds = np.zeros(grid.shape)
         self.observed = np.zeros(grid.shape, dtype=bool)
-        self._fp_cache: LruCache[tuple[float, float, float], Footprint] = LruCache(FOOTPRINT_CACHE_ENTRIES)
+        self._fp_cache = FootprintCache(radar, grid)
 
     def footprint(self, pose: Pose) -> Footprint:
-        """Cached geometry of a scan position (yaw only matters for the ``front`` steering option)."""
-        yaw = pose.yaw_rad if self.radar.steering == "front" else 0.0
-        key = (round(pose.x_m, 6), round(pose.y_m, 6), round(yaw, 6))
-        fp = self._fp_cache.get(key)
-        if fp is None:
-            fp = footprint(self.radar, self.grid, Pose(pose.x_m, pose.y_m, yaw))
-            self._fp_cache.put(key, fp)
-        return fp
+        """Cached geometry of a scan position."""
+        return self._fp_cache.get(pose)
 
     def update(self, scan: Scan) -> np.ndarray:
         """Apply one scan; returns the per-footprint-cell LLR. Invalid scans raise and change nothing.

@@ -14,6 +14,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from planner.math.cache import LruCache
 from planner.math.grid import Grid
 
 C_M_S = 299_792_458.0
@@ -245,3 +246,26 @@ def simulate_energy(radar: RadarConfig, x_bs: np.ndarray, rng: np.random.Generat
     else:
         z = rng.noncentral_chisquare(2 * np_, np.maximum(2.0 * np_ * x_bs, 1e-300)) / (2 * np_)
     return z * radar.noise_energy_j
+
+
+class FootprintCache:
+    """Footprints of recently used scan positions (bounded; yaw only matters with ``front`` steering)."""
+
+    MAX_ENTRIES = 64
+
+    def __init__(self, radar: RadarConfig, grid: Grid) -> None:
+        self.radar = radar
+        self.grid = grid
+        self._lru: LruCache[tuple[float, float, float], Footprint] = LruCache(self.MAX_ENTRIES)
+
+    def get(self, pose: Pose) -> Footprint:
+        yaw = pose.yaw_rad if self.radar.steering == "front" else 0.0
+        key = (round(pose.x_m, 6), round(pose.y_m, 6), round(yaw, 6))
+        fp = self._lru.get(key)
+        if fp is None:
+            fp = footprint(self.radar, self.grid, Pose(pose.x_m, pose.y_m, yaw))
+            self._lru.put(key, fp)
+        return fp
+
+    def as_dict(self) -> dict[tuple[float, float, float], Footprint]:
+        return self._lru.as_dict()
