@@ -38,7 +38,7 @@ from planner.mission import Mission
 from planner.policy.base import Policy, PolicyInput, destination
 from planner.policy.baselines import Fixed, Frontier, Greedy, RandomPolicy, Sweep
 from planner.policy.config import PolicyConfig, RewardConfig
-from planner.policy.lattice import HOVER_INDEX, inside
+from planner.policy.lattice import HOVER_INDEX, admissible
 from planner.policy.lookahead import Lookahead
 from planner.policy.rewards import RewardModel
 from planner.trajectory import load_trajectory
@@ -223,7 +223,10 @@ class Agent:
 
     # --- the step ------------------------------------------------------------------------
     def first_move_mask(self, proximity: np.ndarray) -> np.ndarray:
-        """The proximity verdict AND the geofence, over ``action_set(hover)``."""
+        """Admissible first moves over ``action_set(hover)``: the proximity verdict (the true map,
+        MODEL E.1) AND the MAP map AND the geofence. The MAP-map term is the daemon's safety rule
+        (never command a move into or through a believed-occupied cell): without it a policy could
+        pick a move the setpoint guard must refuse. Both simulator and daemon use this mask."""
         prox = np.asarray(proximity)
         n = len(self.actions)
         if prox.ndim != 1 or len(prox) not in (4, n):
@@ -232,9 +235,10 @@ class Agent:
         if len(prox) < n:  # a 4-move verdict with hover enabled: hovering in the current cell is free
             prox = np.append(prox, True)
         x, y = self.position_m
-        d = np.array(self.actions, dtype=float)
-        fence = inside(self.mission.grid, x + d[:, 0], y + d[:, 1])
-        out: np.ndarray = prox & fence
+        on_map = admissible(
+            self.mission.grid, self.belief.map_hat(), np.array([x]), np.array([y]), self.mission.policy.hover
+        )
+        out: np.ndarray = prox & on_map[0]
         return out
 
     def decide(self, proximity: np.ndarray) -> Decision:
