@@ -26,7 +26,7 @@ def _crossing(p0: np.ndarray, p1: np.ndarray, lo: np.ndarray, hi: np.ndarray) ->
         par = dk == 0
         # parallel to this axis: must lie strictly between the two open faces
         inside &= ~par | ((a < 0) & (b > 0))
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # inf is the right limit
             ta, tb = a / dk, b / dk
         lo_t = np.where(par, -np.inf, np.minimum(ta, tb))
         hi_t = np.where(par, np.inf, np.maximum(ta, tb))
