@@ -9,11 +9,13 @@ OUT     ?= runs/demo
 
 venv: $(STAMP)
 
+# Installing prints to stderr only, so `make bench` keeps a clean JSON stdout even on a first run.
 $(STAMP): pyproject.toml
-	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
-	touch $(STAMP)
+	@echo "installing radarnav into $(VENV) ..." >&2
+	@test -x $(BIN)/python || $(PY) -m venv $(VENV) >&2
+	@$(BIN)/python -m pip install --quiet --upgrade pip >&2
+	@$(BIN)/python -m pip install --quiet -e '.[dev]' >&2
+	@touch $(STAMP)
 
 # The main job: the daemon flies the default paper mission against the bundled simulated vehicle
 # (MAVLink over UDP, radar over Zenoh, all on loopback) and writes its report; then the paper's
