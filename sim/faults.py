@@ -45,6 +45,7 @@ from typing import Any, cast
 import numpy as np
 import zenoh
 
+from planner.protocol import json_default
 from planner.protocol.frames import NedPose
 from planner.protocol.scan import (
     MAGIC,
@@ -482,7 +483,7 @@ class FaultSwitches:
                 return
             query.reply(
                 fault_key(self.vehicle_id),
-                json.dumps(ack, default=_json_default).encode(),
+                json.dumps(ack, default=json_default).encode(),
                 encoding=zenoh.Encoding.APPLICATION_JSON,
             )
         except zenoh.ZError as exc:
@@ -610,14 +611,6 @@ class FaultSwitches:
         elif self.plugin is not None:
             out["radar"] = {"published": self.plugin.n_published, "replied": self.plugin.n_replied}
         return out
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, tuple | set | frozenset):
-        return list(o)
-    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
 
 
 # --- client ----------------------------------------------------------------------------------

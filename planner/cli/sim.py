@@ -27,7 +27,7 @@ async def run_sim(args: argparse.Namespace) -> int:
     from planner.service.signing import KeyFileError, load_signing_key
     from sim.faults import FaultSwitches, FaultyRadarPlugin
     from sim.radar_plugin import attach_to_vehicle
-    from sim.vehicle.config import VehicleConfig, parse_udp_address
+    from sim.vehicle.config import VehicleConfig
     from sim.vehicle.vehicle import Vehicle
     from sim.world import load_world
 
@@ -44,16 +44,10 @@ async def run_sim(args: argparse.Namespace) -> int:
     home = (0.0, 0.0) if start is None else (frame.origin_n_m + start[0], frame.origin_e_m + start[1])
     try:
         key = load_signing_key(args.signing_key) if args.signing_key else None
-        out_host, out_port = parse_udp_address(args.mavlink_out.removeprefix("udp:").removeprefix("udpout:"))
-        in_host, in_port = parse_udp_address(args.mavlink_in, default_host="0.0.0.0")
-        gcs = parse_udp_address(args.gcs_out.removeprefix("udp:")) if args.gcs_out else None
-        config = VehicleConfig(
-            remote_host=out_host,
-            remote_port=out_port,
-            listen_host=in_host,
-            listen_port=in_port,
-            gcs_host=gcs[0] if gcs else None,
-            gcs_port=gcs[1] if gcs else None,
+        config = VehicleConfig.from_endpoints(
+            args.mavlink_out,
+            args.mavlink_in,
+            args.gcs_out,
             speedup=args.speedup,
             home_ned_m=(home[0], home[1], 0.0),
             signing_key=key,
@@ -84,7 +78,8 @@ async def run_sim(args: argparse.Namespace) -> int:
             await faults.start()
         print(
             f"sim: vehicle {vehicle_id} (sysid {args.sysid}) ready: world {world.name}, array {radar.array}, "
-            f"seed {args.seed}, speedup {args.speedup}, mavlink out {out_host}:{out_port} in {in_port}",
+            f"seed {args.seed}, speedup {args.speedup}, "
+            f"mavlink out {config.remote_host}:{config.remote_port} in {config.listen_port}",
             flush=True,
         )
         await stop.wait()

@@ -1,1 +1,14 @@
 """Wire contracts shared by planner and sim: PX4 modes, scan messages, Zenoh configuration."""
+
+
+def json_default(o: object) -> object:
+    """``json.dumps(default=...)`` for numpy scalars/arrays and tuples/sets in wire messages."""
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, set | frozenset | tuple):
+        return list(o)
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")

@@ -24,10 +24,10 @@ from collections import Counter, deque
 from collections.abc import Callable, Mapping
 from typing import Any
 
-import numpy as np
 import zenoh
 
 from planner.math.radar import RadarConfig
+from planner.protocol import json_default
 from planner.protocol.scan import VEHICLE_ID_RE, ScanMessage, ScanRejected, decode_scan
 from planner.protocol.zenoh_config import alive_key, planner_state_key, scan_key, trigger_key
 
@@ -38,16 +38,6 @@ REPLY_ERROR = "reply_error"  # counted in ``rejected`` when the plugin answers a
 
 class RadarUnavailable(TimeoutError):
     """No valid scan arrived in time (the message lists what was rejected meanwhile)."""
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, set | frozenset | tuple):
-        return list(o)
-    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
 
 
 def _finite_or_none(o: Any) -> Any:
@@ -305,7 +295,7 @@ class RadarLink:
         if self._state_pub is None:
             raise RuntimeError("RadarLink.start() has not run")
         body = json.dumps(
-            _finite_or_none(json.loads(json.dumps(dict(state), default=_json_default))),
+            _finite_or_none(json.loads(json.dumps(dict(state), default=json_default))),
             separators=(",", ":"),
             allow_nan=False,
         )

@@ -12,7 +12,7 @@ import logging
 import signal
 import sys
 
-from sim.vehicle.config import VehicleConfig, parse_udp_address
+from sim.vehicle.config import VehicleConfig
 from sim.vehicle.vehicle import Vehicle
 
 
@@ -44,19 +44,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def config_from_args(args: argparse.Namespace) -> VehicleConfig:
     """Turn parsed options into a :class:`VehicleConfig`."""
-    out_host, out_port = parse_udp_address(args.mavlink_out)
-    in_host, in_port = parse_udp_address(args.mavlink_in, default_host="0.0.0.0")
-    gcs = parse_udp_address(args.gcs_out) if args.gcs_out else None
     key = bytes.fromhex(args.signing_key) if args.signing_key else None
-    return VehicleConfig(
+    return VehicleConfig.from_endpoints(
+        args.mavlink_out,
+        args.mavlink_in,
+        args.gcs_out,
         sysid=args.sysid,
         compid=args.compid,
-        remote_host=out_host,
-        remote_port=out_port,
-        listen_host=in_host,
-        listen_port=in_port,
-        gcs_host=gcs[0] if gcs else None,
-        gcs_port=gcs[1] if gcs else None,
         speedup=args.speedup,
         home_ned_m=args.home_ned,
         signing_key=key,

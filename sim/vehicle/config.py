@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
@@ -92,6 +93,25 @@ class VehicleConfig(BaseModel):
     @classmethod
     def _known_mode(cls, name: str) -> str:
         return px4_modes.mode_by_name(name).name
+
+    @classmethod
+    def from_endpoints(
+        cls, mavlink_out: str, mavlink_in: str, gcs_out: str | None = None, **fields: Any
+    ) -> VehicleConfig:
+        """From the command-line forms ``udp:HOST:PORT`` (telemetry out, GCS out) and ``[HOST:]PORT``
+        (input); raises ``ValueError`` naming the bad endpoint."""
+        out_host, out_port = parse_udp_address(mavlink_out)
+        in_host, in_port = parse_udp_address(mavlink_in, default_host="0.0.0.0")
+        gcs = parse_udp_address(gcs_out) if gcs_out else None
+        return cls(
+            remote_host=out_host,
+            remote_port=out_port,
+            listen_host=in_host,
+            listen_port=in_port,
+            gcs_host=gcs[0] if gcs else None,
+            gcs_port=gcs[1] if gcs else None,
+            **fields,
+        )
 
     @property
     def remote(self) -> tuple[str, int]:
