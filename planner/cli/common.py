@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -13,24 +15,131 @@ if TYPE_CHECKING:
     from planner.protocol.zenoh_config import Mode
 
 
+#: Seeds are numpy-style: 0 <= seed < 2**32 (``np.random.RandomState``'s range; ``default_rng`` takes more).
+SEED_MAX = 2**32 - 1
+#: Simulated clock / wall clock: the bundled vehicle's bound (``sim.vehicle.config.VehicleConfig``).
+SPEEDUP_MAX = 1000.0
+#: Upper bound of count options (``--trials``, ``--seeds``, ``--jobs``): beyond it a run would not end.
+COUNT_MAX = 10_000_000
+
+
 def floats(text: str) -> tuple[float, ...]:
+    """Comma-separated finite numbers (at least one)."""
     try:
         vals = tuple(float(v) for v in text.split(",") if v.strip())
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
     if not vals:
         raise argparse.ArgumentTypeError(f"expected at least one number, got {text!r}")
+    bad = [v for v in vals if not math.isfinite(v)]
+    if bad:
+        raise argparse.ArgumentTypeError(f"expected finite numbers, got {bad[0]} in {text!r}")
+    return vals
+
+
+def positive_floats(text: str) -> tuple[float, ...]:
+    """Comma-separated finite numbers > 0 (at least one)."""
+    vals = floats(text)
+    bad = [v for v in vals if not v > 0]
+    if bad:
+        raise argparse.ArgumentTypeError(f"expected numbers > 0, got {bad[0]:g} in {text!r}")
+    return vals
+
+
+def probabilities(text: str) -> tuple[float, ...]:
+    """Comma-separated numbers strictly between 0 and 1 (at least one)."""
+    vals = floats(text)
+    bad = [v for v in vals if not 0.0 < v < 1.0]
+    if bad:
+        raise argparse.ArgumentTypeError(f"expected numbers in (0, 1), got {bad[0]:g} in {text!r}")
     return vals
 
 
 def positive_int(text: str) -> int:
+    """An integer in [1, COUNT_MAX]."""
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
     if v < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
+    if v > COUNT_MAX:
+        raise argparse.ArgumentTypeError(f"expected an integer <= {COUNT_MAX}, got {v}")
     return v
+
+
+def seed(text: str) -> int:
+    """A seed: an integer with 0 <= seed < 2**32 (as numpy's ``RandomState`` requires)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer seed, got {text!r}") from None
+    if not 0 <= v <= SEED_MAX:
+        raise argparse.ArgumentTypeError(f"expected a seed with 0 <= seed < 2**32, got {v}")
+    return v
+
+
+def speedup(text: str) -> float:
+    """Simulated clock / wall clock: a finite number with 0 < x <= SPEEDUP_MAX."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(v) or not 0.0 < v <= SPEEDUP_MAX:
+        raise argparse.ArgumentTypeError(
+            f"expected a finite number with 0 < speedup <= {SPEEDUP_MAX:g}, got {text!r}"
+        )
+    return v
+
+
+def _writable(directory: Path) -> bool:
+    """Writable by this process (``os.access``) and not on a read-only file system (root passes access)."""
+    if not os.access(directory, os.W_OK | os.X_OK):
+        return False
+    try:
+        return not os.statvfs(directory).f_flag & os.ST_RDONLY
+    except OSError:
+        return True
+
+
+def out_dir(path: str | Path) -> Path:
+    """An output directory that can be used: an existing writable directory, or a path whose nearest
+    existing ancestor is a writable directory. Nothing is created (the caller ``mkdir``s it later).
+
+    Usable as an argparse ``type=`` (raises ``argparse.ArgumentTypeError``, a one-line message).
+    """
+    text = str(path)
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a directory, got an empty path")
+    try:
+        p = Path(text).expanduser()
+        if p.exists():
+            if not p.is_dir():
+                raise argparse.ArgumentTypeError(f"{text!r} exists and is not a directory")
+            if not _writable(p):
+                raise argparse.ArgumentTypeError(f"{text!r}: directory is not writable")
+            return p
+        anc = p.absolute().parent
+        while not anc.exists() and anc != anc.parent:
+            anc = anc.parent
+        if not anc.is_dir():
+            raise argparse.ArgumentTypeError(f"{text!r} cannot be created: {str(anc)!r} is not a directory")
+        if not _writable(anc):
+            raise argparse.ArgumentTypeError(f"{text!r} cannot be created: {str(anc)!r} is not writable")
+    except (OSError, ValueError) as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: not a usable path ({exc})") from None
+    return p
+
+
+def make_out_dir(path: Path, option: str = "--out") -> Path:
+    """Create the (validated) output directory; a failure is a ``ConfigError`` naming the option."""
+    from planner.validation import ConfigError
+
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"{option} = {str(path)!r}: cannot create: {exc.strerror or exc}") from None
+    return path
 
 
 def write_json(path: Path, data: object) -> None:
