@@ -19,8 +19,8 @@ policy:
 world: worlds/paper-room.yaml
 flight:
   origin_ned_m: [0.0, 0.0]
-  settle_tolerance_m: 0.35
-  settle_speed_m_s: 0.2
+  settle_tolerance_m: 0.75
+  min_hop_s: 1.5
   step_timeout_s: 60
   scan_timeout_s: 5
   scan_retries: 2

@@ -46,8 +46,10 @@ from planner.trajectory import load_trajectory
 STREAM_EPSILON = 3
 STREAM_POLICY = 4
 CHECKPOINT_VERSION = 1
-#: A scan whose pose is farther than this from the agent's lattice point is rejected.
-SCAN_POSE_TOL_M = 0.5
+#: A scan whose pose is farther than this from the agent's lattice point is rejected: it was not taken
+#: there. Above the daemon's step rule (``flight.settle_tolerance_m`` <= 0.8 m), because the vehicle
+#: keeps wandering while the scan is taken (PX4 at stock noise: hover error p95 0.70 m).
+SCAN_POSE_TOL_M = 0.9
 
 
 def epsilon(step: int, steps: int) -> float:

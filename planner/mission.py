@@ -86,8 +86,23 @@ class FlightConfig(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     origin_ned_m: tuple[float, float] = (0.0, 0.0)
-    settle_tolerance_m: float = Field(0.35, gt=0)
-    settle_speed_m_s: float = Field(0.2, gt=0)
+    settle_tolerance_m: float = Field(
+        0.75,
+        gt=0,
+        le=0.8,
+        description="a step is complete when the reported position is this close to the lattice point "
+        "(PX4 at stock sensor noise hovers within 0.70 m, p95) ...",
+    )
+    min_hop_s: float = Field(
+        1.5,
+        ge=0,
+        le=30.0,
+        description="... and at least this long (vehicle clock) after the setpoint changed: a 1 m hop on "
+        "PX4 reaches 0.35 m of its target in about 1.6 s",
+    )
+    stop_action: Literal["hold", "land", "rtl"] = Field(
+        "hold", description="what SIGINT/SIGTERM does to an airborne vehicle the daemon commands"
+    )
     step_timeout_s: float = Field(60.0, gt=0)
     scan_timeout_s: float = Field(5.0, gt=0)
     scan_retries: int = Field(2, ge=0)

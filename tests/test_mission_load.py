@@ -64,10 +64,11 @@ def test_defaults() -> None:
     assert m.policy.horizon == 4 and m.policy.gamma == 0.89 and not m.policy.hover
     assert m.grid.shape == (21, 21)
     f = m.flight
-    assert (f.origin_ned_m, f.settle_tolerance_m, f.settle_speed_m_s, f.step_timeout_s) == (
+    assert (f.origin_ned_m, f.settle_tolerance_m, f.min_hop_s, f.stop_action, f.step_timeout_s) == (
         (0.0, 0.0),
-        0.35,
-        0.2,
+        0.75,
+        1.5,
+        "hold",
         60,
     )
     assert (f.scan_timeout_s, f.scan_retries, f.end_action, f.vehicle_id, f.setpoint_rate_hz) == (
