@@ -14,7 +14,7 @@ import re
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from planner.math.detector import LinkBudget
 from planner.math.grid import Grid
@@ -22,22 +22,35 @@ from planner.math.moves import STEP_M
 from planner.math.occupancy import CLAMP_DEFAULT
 from planner.math.radar import RadarConfig
 from planner.policy.config import PolicyConfig
+from planner.safety import DEFAULT_CEILING_M, HARD_CEILING_M
 from planner.trajectory import TRAJECTORY_DIR, load_trajectory
-from planner.validation import ConfigError, load_yaml, validate_model
+from planner.validation import ConfigError, load_mapping, validate_model
 
 VEHICLE_ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}$"
+
+#: Flight-safety bounds of a mission (issue 9). Floats are finite everywhere (``allow_inf_nan=False``).
+MAX_STEPS = 10_000  # T_M: ~10 h of 1 m hops; beyond it a mission is a configuration error
+MAX_ORIGIN_M = 10_000.0  # |north|, |east| of the local NED origin: 10 km from the EKF origin
+MAX_AREA_M = 10_000.0  # |coordinate| of the mapping area
+MAX_CELLS = 1_000_000  # cells of the mapping lattice (1000 x 1000; memory of the belief and the policy)
+SETPOINT_RATE_HZ = (10.0, 50.0)  # PX4 needs > 2 Hz offboard; 10-50 Hz is the usual companion range
+MAX_STEP_TIMEOUT_S = 600.0  # a 1 m hop (or the takeoff) that takes 10 min is a failure
+MAX_SCAN_TIMEOUT_S = 120.0
+MAX_SCAN_RETRIES = 10
+
+_STRICT = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class MissionArea(BaseModel):
     """The mapping lattice: cells of ``cell_m`` centred on ``x_min_m + i cell_m`` (MODEL.md E.6)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = _STRICT
 
-    x_min_m: float = 0.0
-    x_max_m: float = 10.0
-    y_min_m: float = 0.0
-    y_max_m: float = 10.0
-    cell_m: float = Field(0.5, gt=0)
+    x_min_m: float = Field(0.0, ge=-MAX_AREA_M, le=MAX_AREA_M)
+    x_max_m: float = Field(10.0, ge=-MAX_AREA_M, le=MAX_AREA_M)
+    y_min_m: float = Field(0.0, ge=-MAX_AREA_M, le=MAX_AREA_M)
+    y_max_m: float = Field(10.0, ge=-MAX_AREA_M, le=MAX_AREA_M)
+    cell_m: float = Field(0.5, gt=0, le=1.0)
 
     @field_validator("cell_m")
     @classmethod
@@ -55,6 +68,15 @@ class MissionArea(BaseModel):
             raise ValueError(f"must be greater than the minimum {lo}")
         return v
 
+    @model_validator(mode="after")
+    def _bounded(self) -> MissionArea:
+        n = (round((self.x_max_m - self.x_min_m) / self.cell_m) + 1) * (
+            round((self.y_max_m - self.y_min_m) / self.cell_m) + 1
+        )
+        if n > MAX_CELLS:
+            raise ValueError(f"{n} cells of {self.cell_m} m, more than {MAX_CELLS}")
+        return self
+
     def grid(self) -> Grid:
         try:
             return Grid(self.x_min_m, self.x_max_m, self.y_min_m, self.y_max_m, self.cell_m)
@@ -65,7 +87,7 @@ class MissionArea(BaseModel):
 class BeliefConfig(BaseModel):
     """Occupancy estimator options (MODEL.md B.3/B.4)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = _STRICT
 
     clamp: float = Field(CLAMP_DEFAULT, gt=0, description="log-odds clamp L")
     paper_form: bool = False
@@ -74,7 +96,7 @@ class BeliefConfig(BaseModel):
 class DetectorConfig(BaseModel):
     """Target detector: P_FA* and the link budget the planner assumes (MODEL.md C)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = _STRICT
 
     pfa_target: float = Field(1e-3, gt=0.0, lt=1.0)
     link: LinkBudget = LinkBudget()
@@ -83,9 +105,17 @@ class DetectorConfig(BaseModel):
 class FlightConfig(BaseModel):
     """Live flight parameters (used by the daemon only; the offline simulator ignores them)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = _STRICT
 
-    origin_ned_m: tuple[float, float] = (0.0, 0.0)
+    origin_ned_m: tuple[float, float] = Field(
+        (0.0, 0.0), description=f"local NED of the grid origin, |north|, |east| <= {MAX_ORIGIN_M:g} m"
+    )
+    ceiling_m: float = Field(
+        DEFAULT_CEILING_M,
+        gt=0,
+        le=HARD_CEILING_M,
+        description="highest altitude above the takeoff point the daemon may command (altitude_m <= it)",
+    )
     settle_tolerance_m: float = Field(
         0.75,
         gt=0,
@@ -103,18 +133,20 @@ class FlightConfig(BaseModel):
     stop_action: Literal["hold", "land", "rtl"] = Field(
         "hold", description="what SIGINT/SIGTERM does to an airborne vehicle the daemon commands"
     )
-    step_timeout_s: float = Field(60.0, gt=0)
-    scan_timeout_s: float = Field(5.0, gt=0)
-    scan_retries: int = Field(2, ge=0)
+    step_timeout_s: float = Field(60.0, gt=0, le=MAX_STEP_TIMEOUT_S)
+    scan_timeout_s: float = Field(5.0, gt=0, le=MAX_SCAN_TIMEOUT_S)
+    scan_retries: int = Field(2, ge=0, le=MAX_SCAN_RETRIES)
     end_action: Literal["hold", "land", "rtl"] = "hold"
     vehicle_id: str = Field("uav1", pattern=VEHICLE_ID_PATTERN)
-    setpoint_rate_hz: float = Field(20.0, ge=10.0)
+    setpoint_rate_hz: float = Field(20.0, ge=SETPOINT_RATE_HZ[0], le=SETPOINT_RATE_HZ[1])
 
     @field_validator("origin_ned_m")
     @classmethod
     def _finite(cls, v: tuple[float, float]) -> tuple[float, float]:
         if not all(math.isfinite(c) for c in v):
             raise ValueError("must be finite")
+        if not all(abs(c) <= MAX_ORIGIN_M for c in v):
+            raise ValueError(f"must be within {MAX_ORIGIN_M:g} m of the local NED origin (|north|, |east|)")
         return v
 
 
@@ -131,14 +163,14 @@ def _area_of(info: ValidationInfo) -> Grid | None:
 class Mission(BaseModel):
     """One mission: where, how long, with which sensors, and which policy (MODEL.md E.4)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = _STRICT
 
     name: str = Field(min_length=1)
     description: str = ""
     area: MissionArea = MissionArea()
     start_m: tuple[float, float] = (1.0, 4.5)
-    altitude_m: float = Field(1.5, gt=0)
-    steps: int = Field(13, ge=1, description="T_M")
+    altitude_m: float = Field(1.5, gt=0, description="above the takeoff point, <= flight.ceiling_m")
+    steps: int = Field(13, ge=1, le=MAX_STEPS, description="T_M")
     radar: RadarConfig = RadarConfig()
     belief: BeliefConfig = BeliefConfig()
     detector: DetectorConfig = DetectorConfig()
@@ -176,6 +208,15 @@ class Mission(BaseModel):
                 f"[{g.y_min_m}, {g.y_max_m}] m"
             )
         return v
+
+    @model_validator(mode="after")
+    def _below_ceiling(self) -> Mission:
+        if self.altitude_m > self.flight.ceiling_m:
+            raise ValueError(
+                f"altitude_m = {self.altitude_m:g} m is above flight.ceiling_m = {self.flight.ceiling_m:g} m "
+                f"(raise the ceiling, at most {HARD_CEILING_M:g} m, or fly lower)"
+            )
+        return self
 
     @property
     def grid(self) -> Grid:
@@ -240,4 +281,4 @@ def mission_from_data(data: object, source: str, base_dir: Path | str = ".") -> 
 def load_mission(path: Path | str) -> Mission:
     """Read, validate and resolve a mission file; raises ``ConfigError`` naming the field and value."""
     p = Path(path)
-    return mission_from_data(load_yaml(p), str(p), p.parent)
+    return mission_from_data(load_mapping(p, "mission"), str(p), p.parent)

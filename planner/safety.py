@@ -15,6 +15,11 @@ import numpy as np
 from planner.math.grid import Grid
 from planner.math.moves import action_set, move_admissible
 
+#: Default ``flight.ceiling_m`` of a mission: indoor flight (a room is about 3 m high).
+DEFAULT_CEILING_M = 3.0
+#: No ceiling above this: the legal limit for small UAVs (EU open category, FAA part 107: 120 m / 400 ft).
+HARD_CEILING_M = 120.0
+
 
 class UnsafeSetpoint(ValueError):
     """A setpoint the guard refused; the message names the rule and the point."""
@@ -40,13 +45,15 @@ def guard_setpoint(
     to_m: tuple[float, float],
     altitude_m: float,
     proximity: np.ndarray | None = None,
-    max_altitude_m: float = 3.0,
+    max_altitude_m: float = DEFAULT_CEILING_M,
 ) -> SafeSetpoint:
     """Allow ``to_m`` only inside the geofence, not into or through a believed-occupied cell, not a move
-    the proximity verdict blocks, and at an altitude in (0, ``max_altitude_m``]. Holding the current
+    the proximity verdict blocks, and at an altitude in (0, ceiling], the ceiling being ``max_altitude_m``
+    (the mission's ``flight.ceiling_m``) and never above ``HARD_CEILING_M``. Holding the current
     point (``to_m == from_m``) is allowed whenever the point itself is inside the geofence."""
-    if not (math.isfinite(altitude_m) and 0.0 < altitude_m <= max_altitude_m):
-        raise UnsafeSetpoint(f"altitude {altitude_m} m outside (0, {max_altitude_m}] m")
+    ceiling = min(max_altitude_m, HARD_CEILING_M)  # a NaN ceiling stays NaN: everything is refused
+    if not (math.isfinite(altitude_m) and 0.0 < altitude_m <= ceiling):
+        raise UnsafeSetpoint(f"altitude {altitude_m} m outside (0, {ceiling:g}] m (the ceiling)")
     x, y = to_m
     if not (math.isfinite(x) and math.isfinite(y) and grid.contains(x, y)):
         raise UnsafeSetpoint(f"setpoint ({x}, {y}) m outside the geofence")

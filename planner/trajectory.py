@@ -15,7 +15,7 @@ TRAJECTORY_DIR = Path(__file__).resolve().parent.parent / "missions" / "trajecto
 class Trajectory(BaseModel):
     """A start point and a list of moves named ``+x -x +y -y`` (``hover`` allowed)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     name: str
     description: str = ""
@@ -49,4 +49,4 @@ def load_trajectory(name_or_path: str) -> Trajectory:
         if not p.exists():
             known = sorted(f.stem for f in TRAJECTORY_DIR.glob("*.yaml"))
             raise ConfigError(f"trajectory = {name_or_path!r}: not a file and not one of {known}")
-    return load_model(Trajectory, p)
+    return load_model(Trajectory, p, "trajectory")

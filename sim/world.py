@@ -17,7 +17,7 @@ from planner.validation import load_model
 class Box(BaseModel):
     """Rectangular object: every cell whose centre lies in the inclusive ranges is occupied."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     name: str = ""
     x_m: tuple[float, float]
@@ -32,7 +32,7 @@ class Box(BaseModel):
 
 
 class Point(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     x_m: float
     y_m: float
@@ -41,7 +41,7 @@ class Point(BaseModel):
 class World(BaseModel):
     """Area, objects, and the (cooperative) target with its link budget."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     name: str = "world"
     area: Area = Area()
@@ -97,4 +97,4 @@ class World(BaseModel):
 
 def load_world(path: Path | str) -> World:
     """Read and validate a world file; raises ``ConfigError`` naming the field and value."""
-    return load_model(World, path)
+    return load_model(World, path, "world")

@@ -19,7 +19,7 @@ from planner.math.radar import C_M_S, K_BOLTZMANN_J_K, T0_K, db_to_linear, dbm_t
 class LinkBudget(BaseModel):
     """Target beacon link budget (MODEL.md C.4)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     carrier_hz: float = Field(6.5e9, gt=0)
     bandwidth_hz: float = Field(500e6, gt=0)

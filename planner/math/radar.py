@@ -42,7 +42,7 @@ def wrap_angle(a: np.ndarray | float) -> np.ndarray:
 class RadarConfig(BaseModel):
     """Primary radar parameters (MODEL.md A.1) and the model options of A.4-A.7 and B.2."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     array: ArrayName = "4x4"
     carrier_hz: float = Field(60e9, gt=0)

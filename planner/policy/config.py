@@ -17,7 +17,7 @@ class RewardConfig(BaseModel):
     ``gain``: (H_prev - H) / H_ref per step. H_ref = N_cells ln 2.
     """
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     mode: Literal["scaled", "paper_raw", "linear", "gain"] = "scaled"
     w_map: float = Field(1.0, ge=0)
@@ -27,7 +27,7 @@ class RewardConfig(BaseModel):
 class PolicyConfig(BaseModel):
     """Which policy flies the mission and its parameters (MODEL.md E)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     name: PolicyName = "lookahead"
     horizon: int = Field(4, ge=1, le=12, description="T_H")
