@@ -3,8 +3,8 @@
 ``load_mission(path)`` validates with pydantic (unknown keys are errors) and raises
 ``planner.validation.ConfigError`` with one line per problem naming the field and the bad value.
 Relative paths (``world``, ``policy.trajectory`` files) are resolved against the mission file's
-directory. The planner never reads the world file: only ``sim`` does (``sim.offline.load_sim_mission``
-also checks that the start is not inside an object of the world).
+directory. The planner never reads the world file: only ``sim`` does (``sim.world.check_world``
+checks the start against the world: not inside an object, at least one admissible first move).
 """
 
 from __future__ import annotations

@@ -28,12 +28,12 @@ from planner.policy.config import POLICY_NAMES, PolicyConfig
 from planner.validation import ConfigError
 from sim.mapping import MapMetrics
 from sim.sensors import STREAM_DETECTOR, STREAM_RADAR, WorldSensors, step_rng
-from sim.world import World, load_world
+from sim.world import World, check_world, load_world
 
 #: Same value as ``sim.radar_plugin.INITIAL_STREAM_OFFSET`` (checked by a test): step -1 streams.
 INITIAL_STREAM_OFFSET = 1000
 
-__all__ = ["EpisodeResult", "epsilon", "load_sim_mission", "policy_config", "run_episode"]
+__all__ = ["EpisodeResult", "check_world", "epsilon", "load_sim_mission", "policy_config", "run_episode"]
 
 
 @dataclass
@@ -100,17 +100,6 @@ def _sensors(world: World, radar: RadarConfig) -> WorldSensors:
         while len(_SENSORS) > 8:
             _SENSORS.popitem(last=False)
     return s
-
-
-def check_world(mission: Mission, world: World, source: str = "mission") -> None:
-    """The world must have the mission's grid and leave the start free."""
-    if world.grid != mission.grid:
-        raise ConfigError(
-            f"{source}: area = {mission.area.model_dump()} does not match the world's area "
-            f"{world.area.model_dump()}"
-        )
-    if world.is_blocked(*mission.start_m):
-        raise ConfigError(f"{source}: start_m = {list(mission.start_m)} is inside an object of the world")
 
 
 def load_sim_mission(path: Path | str) -> tuple[Mission, World]:

@@ -10,8 +10,10 @@ from pydantic import BaseModel, ConfigDict, field_validator, model_validator
 
 from planner.math.detector import LinkBudget
 from planner.math.grid import Grid
+from planner.math.moves import ACTION_NAMES, admissible_mask
+from planner.mission import Mission
 from planner.mission import MissionArea as Area
-from planner.validation import load_model
+from planner.validation import ConfigError, load_model
 
 
 class Box(BaseModel):
@@ -98,3 +100,23 @@ class World(BaseModel):
 def load_world(path: Path | str) -> World:
     """Read and validate a world file; raises ``ConfigError`` naming the field and value."""
     return load_model(World, path, "world")
+
+
+def check_world(mission: Mission, world: World, source: str = "mission") -> None:
+    """The one start-point check of every command that has the world (``simulate``, ``evaluate``,
+    ``replay``, ``run`` with a mission world): the world has the mission's area, the start is not
+    inside an object, and at least one 1 m move out of the start is admissible in the true map
+    (otherwise the vehicle could only hover: MODEL.md E.1). Raises ``ConfigError`` (one line)."""
+    if world.grid != mission.grid:
+        raise ConfigError(
+            f"{source}: area = {mission.area.model_dump()} does not match the world's area "
+            f"{world.area.model_dump()}"
+        )
+    start = list(mission.start_m)
+    if world.is_blocked(*mission.start_m):
+        raise ConfigError(f"{source}: start_m = {start} is inside an object of the world {world.name!r}")
+    if not admissible_mask(world.grid, world.occupancy(), *mission.start_m, hover=False).any():
+        raise ConfigError(
+            f"{source}: start_m = {start}: no admissible first move in the world {world.name!r} "
+            f"(every move {', '.join(ACTION_NAMES[:4])} leaves the area or enters or crosses an object)"
+        )

@@ -13,7 +13,7 @@ import os
 import time
 from pathlib import Path
 
-from planner.cli.common import positive_int, write_json
+from planner.cli.common import SEED_MAX, make_out_dir, out_dir, positive_int, seed, write_json
 from planner.validation import ConfigError
 
 
@@ -25,6 +25,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     policies = [p.strip() for p in args.policies.split(",") if p.strip()]
     if not policies:
         raise ConfigError(f"--policies = {args.policies!r}: no policy given")
+    if args.seed0 + args.seeds - 1 > SEED_MAX:
+        raise ConfigError(
+            f"--seed0 = {args.seed0}, --seeds = {args.seeds}: the last seed {args.seed0 + args.seeds - 1} "
+            "is not below 2**32"
+        )
     missions = [str(m) for m in args.missions]
     check_jobs(missions, policies)
     jobs = jobs_for(missions, policies, range(args.seed0, args.seed0 + args.seeds))
@@ -34,8 +39,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         rows = run_jobs(jobs, workers, bar.update)
     elapsed = time.perf_counter() - t0
     table = aggregate(rows)
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_out_dir(args.out)
     write_json(
         out / "results.json",
         {
@@ -66,8 +70,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="comma-separated: lookahead, greedy, sweep, random, frontier, fixed:T1 ...",
     )
     p.add_argument("--seeds", type=positive_int, default=50, help="number of seeds per mission x policy")
-    p.add_argument("--seed0", type=int, default=0, help="first seed")
+    p.add_argument("--seed0", type=seed, default=0, help="first seed (0 <= S < 2**32)")
     p.add_argument("--jobs", type=positive_int, default=None, help="worker processes (default: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=out_dir, required=True, help="output directory (created)")
     p.set_defaults(func=cmd_evaluate)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from planner.cli.common import write_json
+from planner.cli.common import make_out_dir, out_dir, seed, write_json
 from planner.validation import ConfigError
 
 
@@ -28,8 +28,7 @@ def cmd_map(args: argparse.Namespace) -> int:
             )
     belief = map_along(world, radar, positions, args.seed)
     m = MapMetrics.of(belief, world.occupancy())
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_out_dir(args.out)
     tgt = (world.target.x_m, world.target.y_m) if world.target else None
     plot_map(
         out / "map.png",
@@ -72,6 +71,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--array", choices=["4x4", "10x10"], default="10x10")
     m.add_argument("--trajectory", default="T1", help="T1 | T2 | T3 | path to a trajectory YAML")
     m.add_argument("--beams", choices=["all", "nearest", "mainlobe"], default="all")
-    m.add_argument("--seed", type=int, default=0)
-    m.add_argument("--out", type=Path, required=True)
+    m.add_argument("--seed", type=seed, default=0, help="0 <= S < 2**32")
+    m.add_argument("--out", type=out_dir, required=True, help="output directory (created)")
     m.set_defaults(func=cmd_map)

@@ -3,13 +3,19 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from planner.cli.common import floats, positive_int, write_json
-from planner.validation import ConfigError
+from planner.cli.common import (
+    make_out_dir,
+    out_dir,
+    positive_floats,
+    positive_int,
+    probabilities,
+    seed,
+    write_json,
+)
 
 
 def cmd_roc(args: argparse.Namespace) -> int:
@@ -17,12 +23,8 @@ def cmd_roc(args: argparse.Namespace) -> int:
     from planner.report.plots import plot_roc
     from planner.roc import roc_curves
 
-    for p in args.pfa_grid:
-        if not 0.0 < p < 1.0:
-            raise ConfigError(f"--pfa-grid value {p} is outside (0, 1)")
     link = LinkBudget()
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_out_dir(args.out)
     with tqdm(total=len(args.distances), desc="roc", unit="distance", disable=args.quiet) as bar:
         curves = roc_curves(link, args.distances, args.pfa_grid, args.trials, args.seed, bar.update)
     write_json(
@@ -43,10 +45,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     from planner.roc import DEFAULT_DISTANCES_M, DEFAULT_PFA_GRID
 
     r = sub.add_parser("roc", help="detector ROC vs distance (paper Fig. 4)")
-    r.add_argument("--pfa-grid", type=floats, default=DEFAULT_PFA_GRID, help="comma-separated P_FA values")
-    r.add_argument("--distances", type=floats, default=DEFAULT_DISTANCES_M, help="comma-separated metres")
+    r.add_argument(
+        "--pfa-grid",
+        type=probabilities,
+        default=DEFAULT_PFA_GRID,
+        help="P_FA values in (0, 1)",
+    )
+    r.add_argument(
+        "--distances", type=positive_floats, default=DEFAULT_DISTANCES_M, help="comma-separated metres (> 0)"
+    )
     r.add_argument("--trials", type=positive_int, default=20_000, help="Monte Carlo trials per hypothesis")
-    r.add_argument("--seed", type=int, default=0)
-    r.add_argument("--out", type=Path, required=True)
+    r.add_argument("--seed", type=seed, default=0, help="0 <= S < 2**32")
+    r.add_argument("--out", type=out_dir, required=True, help="output directory (created)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_roc)

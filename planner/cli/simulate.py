@@ -11,7 +11,7 @@ import argparse
 import json
 from pathlib import Path
 
-from planner.cli.common import write_json
+from planner.cli.common import make_out_dir, out_dir, seed, write_json
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -21,8 +21,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     mission, world = load_sim_mission(args.mission)
     cfg = policy_config(mission, args.policy)
     res = run_episode(mission, world, args.seed, cfg)
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_out_dir(args.out)
     with (out / "steps.jsonl").open("w") as f:
         for rec in res.records:
             f.write(json.dumps(rec) + "\n")
@@ -67,6 +66,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="lookahead | greedy | sweep | random | frontier | fixed:T1 (default: the mission's policy)",
     )
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--seed", type=seed, default=0, help="0 <= S < 2**32")
+    p.add_argument("--out", type=out_dir, required=True, help="output directory (created)")
     p.set_defaults(func=cmd_simulate)
