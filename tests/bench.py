@@ -7,7 +7,7 @@ import json
 import platform
 import sys
 
-SECTIONS = ["bench_estimator", "bench_policy", "bench_service", "bench_load"]
+SECTIONS = ["bench_estimator", "bench_policy", "bench_service", "bench_px4_noise", "bench_load"]
 
 
 def main() -> int:

@@ -19,15 +19,13 @@ import yaml
 from pymavlink import mavutil
 
 ROOT = Path(__file__).resolve().parent.parent
-DEFAULT = ROOT / "missions" / "default.yaml"
-#: 1 m move, 2 m/s and 2 m/s^2 limits of the bundled vehicle: triangular profile 2 sqrt(1/2) s (sim time).
-FLIGHT_TIME_PER_STEP_SIM_S = 2 * (1.0 / 2.0) ** 0.5
+DEFAULT = ROOT / "tests" / "missions" / "default-exact.yaml"
 
 
 def _replay(mission: Path, out: Path, speedup: float) -> None:
     subprocess.run(
         [sys.executable, "-m", "planner.cli", "replay", str(mission), "--speedup", str(speedup),
-         "--out", str(out)],
+         "--noise", "0", "--out", str(out)],
         check=True, capture_output=True, timeout=600, stdin=subprocess.DEVNULL,
     )  # fmt: skip
 
@@ -78,9 +76,9 @@ def _overhead(speedup: float, tmp: Path) -> dict[str, float]:
     offline_step = (time.perf_counter() - t0) / reps / mission.steps
     out = tmp / "overhead"
     _replay(DEFAULT, out, speedup)
-    wall = [json.loads(x)["wall_time_s"] for x in (out / "steps.jsonl").read_text().splitlines()]
-    live_step = statistics.median(np.diff(wall))
-    flight = FLIGHT_TIME_PER_STEP_SIM_S / speedup
+    records = [json.loads(x) for x in (out / "steps.jsonl").read_text().splitlines()]
+    live_step = statistics.median(np.diff([r["wall_time_s"] for r in records]))
+    flight = statistics.median(r["hop_s"] for r in records) / speedup  # vehicle clock -> wall
     return {
         "speedup": speedup,
         "live_step_ms_median": live_step * 1e3,

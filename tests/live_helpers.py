@@ -13,7 +13,10 @@ from sim.offline import run_episode
 from sim.world import load_world
 
 ROOT = Path(__file__).resolve().parent.parent
-DEFAULT = ROOT / "missions" / "default.yaml"
+#: The default mission with an exact step rule (see the file): live runs on the noise-free vehicle
+#: then take every scan where the offline simulator does. ``SHIPPED`` is what users fly.
+DEFAULT = ROOT / "tests" / "missions" / "default-exact.yaml"
+SHIPPED = ROOT / "missions" / "default.yaml"
 
 
 def radarnav(*args: str) -> list[str]:

@@ -1,9 +1,21 @@
 """The companion-computer mission daemon: flies a mission over MAVLink, maps from Zenoh radar scans.
 
-Per step k (MODEL.md E.4, live): wait until the vehicle has settled on its lattice point, decide the
-next move off the event loop, pass it through the setpoint guard, stream it, wait until settled,
-take the scan of step k (trigger query with the step number, so a restart re-reads the same scan),
-update the estimator, append the step log and write an atomic checkpoint.
+Per step k (docs/model-choices.md, live loop): wait until the vehicle has arrived at its lattice point,
+decide the next move off the event loop, pass it through the setpoint guard, stream it, wait until
+arrived, take the scan of step k (trigger query with the step number, so a restart re-reads the same
+scan) at the pose the vehicle reports, update the estimator, append the step log, write an atomic
+checkpoint.
+
+Arrival is judged so that PX4's position noise cannot stall it: the reported position within
+``flight.settle_tolerance_m`` of the lattice point, at least ``flight.min_hop_s`` of vehicle time
+(``time_boot_ms``) after the setpoint changed. No speed threshold: PX4's velocity estimate while
+hovering at stock noise is 0.35 m/s on average. Safety does not depend on it: the guard decides on
+lattice moves and the scan is used at the pose it was taken at.
+
+Stop signals: SIGINT/SIGTERM cancel whatever the daemon is waiting for (connecting, arming, taking
+off, entering OFFBOARD, flying, scanning); an airborne vehicle the daemon commands gets
+``flight.stop_action`` (Hold by default), an armed one on the ground is disarmed; the checkpoint on
+disk is the one of the last observed step; exit 0.
 
 Faults: heartbeat lost > 3 s -> keep streaming the last safe setpoint and do not advance; vehicle
 leaves OFFBOARD while the link is healthy -> pilot takeover: stop commanding, checkpoint, exit;
@@ -27,11 +39,17 @@ import numpy as np
 from planner.agent import Agent
 from planner.math.occupancy import Scan, ScanError
 from planner.mission import Mission
+from planner.protocol import px4_modes
 from planner.protocol.frames import Lattice, MissionFrame, NedPose
 from planner.protocol.scan import ScanMessage
 from planner.safety import SafeSetpoint, UnsafeSetpoint, guard_setpoint
 from planner.service.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from planner.service.mavlink_link import MavlinkLink, VehicleState
+from planner.service.mavlink_link import (
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MODE,
+    MavlinkLink,
+    VehicleState,
+)
 from planner.service.radar_link import RadarLink, RadarUnavailable
 from planner.service.setpoints import SetpointStreamer
 
@@ -39,6 +57,9 @@ log = logging.getLogger("radarnav.daemon")
 
 HEARTBEAT_LOST_S = 3.0
 START_DISTANCE_MAX_M = 1.5
+ARM_RETRY_S = 5.0  # PX4 refuses arming for a few seconds after boot while its estimator converges
+STOP_ACK_TIMEOUT_S = 0.5
+STOP_MODES = {"hold": "AUTO.LOITER", "land": "AUTO.LAND", "rtl": "AUTO.RTL"}
 #: Modes PX4 falls back to on offboard loss (COM_OBL_RC_ACT); seen right after a link gap, they are a
 #: failsafe of ours, not a pilot's decision, and the daemon re-engages OFFBOARD.
 FAILSAFE_MODES = ("AUTO.LOITER", "AUTO.LAND", "AUTO.RTL", "POSCTL")
@@ -76,7 +97,9 @@ class MissionDaemon:
         self.lattice = Lattice(*mission.start_m)
         self.proximity: np.ndarray | None = None
         self._stop = asyncio.Event()
+        self.phase = "starting"
         self._offboard_wanted = False
+        self._armed_by_us = False
         self._reboots = 0
         self._resume()  # raises CheckpointError for a corrupt or foreign checkpoint: refuse to start
 
@@ -86,6 +109,28 @@ class MissionDaemon:
         self._stop.set()
 
     async def run(self) -> DaemonResult:
+        """Fly the mission; a stop request cancels the phase in progress within milliseconds."""
+        mission = asyncio.create_task(self._mission(), name="mission")
+        stop = asyncio.create_task(self._stop.wait(), name="stop-request")
+        try:
+            await asyncio.wait({mission, stop}, return_when=asyncio.FIRST_COMPLETED)
+            if mission.done():
+                return mission.result()
+            mission.cancel()
+            await asyncio.gather(mission, return_exceptions=True)
+            phase = self.phase
+            action = await self._stop_safely()
+            log.info("stop requested while %s at step %d: %s", phase, self.agent.step, action)
+            return DaemonResult("interrupted", f"signal while {phase}", self.agent.step, self._counters())
+        finally:
+            stop.cancel()
+            await self.streamer.stop()
+
+    def _enter_phase(self, phase: str) -> None:
+        self.phase = phase
+        log.info("phase: %s", phase)
+
+    async def _mission(self) -> DaemonResult:
         try:
             await self._connect()
             if not self.agent.done:
@@ -97,12 +142,6 @@ class MissionDaemon:
             log.error("mission aborted: %s", exc)
             await self._hold_safely()
             return DaemonResult("aborted", str(exc), self.agent.step, self._counters())
-        except _Interrupted:
-            log.info("stop requested: holding at step %d", self.agent.step)
-            await self._hold_safely()
-            return DaemonResult("interrupted", "signal", self.agent.step, self._counters())
-        finally:
-            await self.streamer.stop()
 
     # --- state and persistence ---------------------------------------------------------------
     def _resume(self) -> None:
@@ -164,6 +203,7 @@ class MissionDaemon:
         )
 
     async def _connect(self) -> None:
+        self._enter_phase("connecting")
         log.info("waiting for the vehicle's heartbeat and position")
         ok = await self.link.wait_for(
             lambda s: s.heartbeat_age_s() < 2.0 and s.position_ned_m is not None, self.flight.step_timeout_s
@@ -191,16 +231,28 @@ class MissionDaemon:
         """Arm, take off, start the setpoint stream at the current mission point, switch to OFFBOARD."""
         st = self.link.state
         if not st.in_air:
-            if not st.armed and not await self.link.arm():
-                raise MissionAborted("vehicle refused to arm")
+            if not st.armed:
+                await self._arm()
+            self._enter_phase("taking off")
             if not await self.link.takeoff(self.mission.altitude_m, timeout_s=self.flight.step_timeout_s):
                 raise MissionAborted("takeoff did not reach the mission altitude")
         self._reboots = self.link.state.reboots
         self.streamer.set(self._guard(self.agent.position_m))
         self.streamer.start()
-        await asyncio.sleep(1.0)  # PX4 needs the stream before it accepts OFFBOARD
+        self._enter_phase("entering OFFBOARD")
+        await asyncio.sleep(0.5)  # PX4 needs a setpoint before it accepts OFFBOARD; stream a few
         self._offboard_wanted = True
         await self._enter_offboard()
+
+    async def _arm(self) -> None:
+        """Arm, retrying refusals for ``ARM_RETRY_S`` (PX4's pre-flight checks pass a while after boot)."""
+        self._enter_phase("arming")
+        deadline = time.monotonic() + ARM_RETRY_S
+        while not await self.link.arm():
+            if time.monotonic() > deadline:
+                raise MissionAborted(f"vehicle refused to arm (retried for {ARM_RETRY_S:.0f} s)")
+            await asyncio.sleep(1.0)
+        self._armed_by_us = True
 
     async def _enter_offboard(self) -> None:
         for attempt in range(3):
@@ -220,7 +272,6 @@ class MissionDaemon:
                 st.heartbeat_age_s(),
             )
             while st.heartbeat_age_s() > 1.0:
-                self._check_stop()
                 await asyncio.sleep(0.1)
             await asyncio.sleep(0.2)
             log.info("heartbeat back: mode %s", st.mode_name)
@@ -251,25 +302,27 @@ class MissionDaemon:
                 f"pilot takeover: vehicle switched to {st.mode_name}; not commanding any more"
             )
 
-    def _check_stop(self) -> None:
-        if self._stop.is_set():
-            raise _Interrupted
+    def _arrived(self, st: VehicleState, ned: tuple[float, float, float], since_ms: int) -> bool:
+        """The step rule: near the lattice point, and long enough after the setpoint (vehicle clock)."""
+        if st.position_ned_m is None:
+            return False
+        hop_s = (st.time_boot_ms - since_ms) / 1000.0
+        return hop_s >= self.flight.min_hop_s and math.dist(st.position_ned_m, ned) <= (
+            self.flight.settle_tolerance_m
+        )
 
-    async def _wait_settled(self, target: SafeSetpoint) -> VehicleState:
+    async def _wait_settled(self, target: SafeSetpoint, since_ms: int) -> float:
+        """Wait until the vehicle has arrived at ``target``; returns the hop time on the vehicle clock."""
         ned = target.ned(self.flight.origin_ned_m)
         deadline = time.monotonic() + self.flight.step_timeout_s
         while True:
-            self._check_stop()
             await self._ensure_link_and_mode()
             st = self.link.state
-            if st.position_ned_m is not None:
-                err = math.dist(st.position_ned_m, ned)
-                speed = math.hypot(*st.velocity_ned_m_s)
-                if err <= self.flight.settle_tolerance_m and speed <= self.flight.settle_speed_m_s:
-                    return st
+            if self._arrived(st, ned, since_ms):
+                return (st.time_boot_ms - since_ms) / 1000.0
             if time.monotonic() > deadline and st.heartbeat_age_s() < HEARTBEAT_LOST_S:
                 raise MissionAborted(
-                    f"step timeout: vehicle did not settle at {ned} within {self.flight.step_timeout_s} s"
+                    f"step timeout: vehicle did not arrive at {ned} within {self.flight.step_timeout_s} s"
                 )
             await asyncio.sleep(0.02)
 
@@ -277,7 +330,6 @@ class MissionDaemon:
     async def _scan_for(self, step: int) -> ScanMessage:
         """The scan of ``step`` (trigger query ``?step=k``), retried ``scan_retries`` times."""
         for attempt in range(self.flight.scan_retries + 1):
-            self._check_stop()
             try:
                 return await self.radar.request_scan(step, timeout_s=self.flight.scan_timeout_s)
             except RadarUnavailable as exc:
@@ -290,8 +342,10 @@ class MissionDaemon:
 
     # --- mission ----------------------------------------------------------------------------
     async def _fly(self) -> None:
-        await self._wait_settled(self._guard(self.agent.position_m))
+        self._enter_phase("flying")
+        await self._wait_settled(self._guard(self.agent.position_m), self.link.state.time_boot_ms)
         if self.proximity is None:
+            self._enter_phase("scanning")
             msg = await self._scan_for(-1)
             self.proximity = np.asarray(msg.proximity_free, dtype=bool)
             if self.agent.awaiting_initial_scan:
@@ -300,7 +354,7 @@ class MissionDaemon:
             self._checkpoint()
         loop = asyncio.get_running_loop()
         while not self.agent.done:
-            self._check_stop()
+            self.phase = "flying"
             await self._ensure_link_and_mode()
             decision = await loop.run_in_executor(None, self.agent.decide, self.proximity)
             try:
@@ -311,14 +365,15 @@ class MissionDaemon:
                 ) from exc
             self.agent.apply(decision)
             self.streamer.set(setpoint)
-            await self._wait_settled(setpoint)
+            hop_s = await self._wait_settled(setpoint, self.link.state.time_boot_ms)
+            self.phase = "scanning"
             msg = await self._scan_for(self.agent.step)
             try:
                 record = self.agent.observe(self._grid_scan(msg), msg.detector.statistic)
             except ScanError as exc:  # e.g. a pose outside the area: the belief is unchanged
                 raise MissionAborted(f"step {self.agent.step}: scan unusable: {exc}") from exc
             self.proximity = np.asarray(msg.proximity_free, dtype=bool)
-            self._append_step({**record.as_dict(), "wall_time_s": time.time()})
+            self._append_step({**record.as_dict(), "hop_s": hop_s, "wall_time_s": time.time()})
             self._checkpoint()
             self.radar.publish_state(
                 {
@@ -348,6 +403,25 @@ class MissionDaemon:
         if self.link.state.mode_name == "OFFBOARD":
             await self.link.set_mode("AUTO.LOITER")
 
-
-class _Interrupted(Exception):
-    pass
+    async def _stop_safely(self) -> str:
+        """After a stop request: ``flight.stop_action`` if airborne under our command (OFFBOARD or our
+        takeoff), disarm if we armed it and it is still on the ground; otherwise leave it alone.
+        Waits for the COMMAND_ACK only (PX4's HEARTBEAT shows the mode up to 1 s later)."""
+        self._offboard_wanted = False
+        st = self.link.state
+        ours = st.mode_name == "OFFBOARD" or (self._armed_by_us and st.mode_name == "AUTO.TAKEOFF")
+        if st.in_air and ours:
+            mode = STOP_MODES[self.flight.stop_action]
+            result = await self.link.command(
+                MAV_CMD_DO_SET_MODE,
+                *px4_modes.do_set_mode_params(mode, st.armed),
+                timeout_s=STOP_ACK_TIMEOUT_S,
+                retries=2,
+            )
+            return f"{mode} commanded (MAV_RESULT {result})"
+        if st.armed and not st.in_air and self._armed_by_us:
+            result = await self.link.command(
+                MAV_CMD_COMPONENT_ARM_DISARM, 0.0, timeout_s=STOP_ACK_TIMEOUT_S, retries=2
+            )
+            return f"disarm commanded on the ground (MAV_RESULT {result})"
+        return f"vehicle left alone (mode {st.mode_name}, {'in air' if st.in_air else 'on ground'})"
