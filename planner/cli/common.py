@@ -102,6 +102,17 @@ def _writable(directory: Path) -> bool:
         return True
 
 
+def system_id(text: str) -> int:
+    """A MAVLink system id, 1..255."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a MAVLink system id 1..255, got {text!r}") from None
+    if not 1 <= v <= 255:
+        raise argparse.ArgumentTypeError(f"expected a MAVLink system id 1..255, got {v}")
+    return v
+
+
 def out_dir(path: str | Path) -> Path:
     """An output directory that can be used: an existing writable directory, or a path whose nearest
     existing ancestor is a writable directory. Nothing is created (the caller ``mkdir``s it later).

@@ -16,6 +16,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+from planner.cli.common import make_out_dir, out_dir, seed, speedup
 from planner.validation import ConfigError
 
 
@@ -73,17 +74,19 @@ def bundled_sim(
 def cmd_replay(args: argparse.Namespace) -> int:
     from planner.cli.run import run_daemon
     from planner.mission import load_mission
+    from sim.world import check_world, load_world
 
     mission = load_mission(args.mission)
     world = args.world or mission.world_path
     if world is None:
         raise ConfigError(f"mission {args.mission}: no world file (set `world:` or give --world)")
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    check_world(mission, load_world(world), str(args.mission))  # as simulate does, before anything starts
+    out = make_out_dir(args.out)
     with bundled_sim(args.mission, Path(world), args.seed, args.speedup, out / "sim.log") as sim:
         run_args = argparse.Namespace(
             mission=args.mission, mavlink=sim.mavlink, target_system=1, signing_key=None, seed=args.seed,
             out=out, zenoh_connect=[sim.zenoh], zenoh_listen=[], zenoh_mode="client", zenoh_config=None,
+            world=Path(world),
         )  # fmt: skip
         return asyncio.run(run_daemon(run_args))
 
@@ -92,12 +95,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("replay", help="fly a mission against the bundled simulated vehicle on loopback")
     p.add_argument("mission", type=Path)
     p.add_argument("--world", type=Path, default=None, help="default: the mission's world")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed, default=0, help="0 <= S < 2**32")
     p.add_argument(
         "--speedup",
-        type=float,
-        default=float(os.environ.get("RADARNAV_SPEEDUP", "5")),
-        help="simulated clock / wall clock (default 5)",
+        type=speedup,
+        default=os.environ.get("RADARNAV_SPEEDUP", "5"),  # a string: argparse checks it with the type
+        help="simulated clock / wall clock, 0 < X <= 1000 (default 5, or $RADARNAV_SPEEDUP)",
     )
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=out_dir, required=True, help="report directory (created)")
     p.set_defaults(func=cmd_replay)

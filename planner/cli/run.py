@@ -26,6 +26,11 @@ async def run_daemon(args: argparse.Namespace) -> int:
     from planner.service.signing import KeyFileError, load_signing_key
 
     mission = load_mission(args.mission)
+    world_file = getattr(args, "world", None) or mission.world
+    if world_file is not None:  # the start-point check of simulate/replay (no world: the first scan decides)
+        from sim.world import check_world, load_world
+
+        check_world(mission, load_world(world_file), str(args.mission))
     try:
         endpoint = Endpoint.parse(args.mavlink)
         key = load_signing_key(args.signing_key) if args.signing_key else None

@@ -11,29 +11,35 @@ import argparse
 import asyncio
 import logging
 import signal
+from collections.abc import Callable
 from pathlib import Path
 
-from planner.cli.common import add_zenoh_args, zenoh_config_from_args
+from planner.cli.common import add_zenoh_args, seed, speedup, system_id, zenoh_config_from_args
 from planner.validation import ConfigError
 
 log = logging.getLogger("radarnav.sim")
 
 
 async def run_sim(args: argparse.Namespace) -> int:
+    from pydantic import ValidationError
+
     from planner.math.radar import RadarConfig
     from planner.mission import load_mission
     from planner.protocol.frames import MissionFrame
+    from planner.protocol.scan import VEHICLE_ID_RE
     from planner.protocol.zenoh_config import open_session
     from planner.service.signing import KeyFileError, load_signing_key
+    from planner.validation import format_validation_error
     from sim.faults import FaultSwitches, FaultyRadarPlugin
     from sim.radar_plugin import attach_to_vehicle
     from sim.vehicle.config import VehicleConfig
     from sim.vehicle.vehicle import Vehicle
-    from sim.world import load_world
+    from sim.world import check_world, load_world
 
     world = load_world(args.world)
     if args.mission is not None:
         mission = load_mission(args.mission)
+        check_world(mission, world, str(args.mission))  # the start check of simulate and replay
         radar, vehicle_id = mission.radar, mission.flight.vehicle_id
         frame = MissionFrame(*mission.flight.origin_ned_m, mission.altitude_m)
         start: tuple[float, float] | None = mission.start_m
@@ -41,6 +47,8 @@ async def run_sim(args: argparse.Namespace) -> int:
         radar, vehicle_id = RadarConfig(array=args.array), "uav1"
         frame, start = MissionFrame(), None
     vehicle_id = args.vehicle_id or vehicle_id
+    if not VEHICLE_ID_RE.match(vehicle_id):
+        raise ConfigError(f"--vehicle-id {vehicle_id!r}: expected 1-64 characters of [A-Za-z0-9_-]")
     home = (0.0, 0.0) if start is None else (frame.origin_n_m + start[0], frame.origin_e_m + start[1])
     try:
         key = load_signing_key(args.signing_key) if args.signing_key else None
@@ -53,6 +61,8 @@ async def run_sim(args: argparse.Namespace) -> int:
             signing_key=key,
             sysid=args.sysid,
         )
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(exc, "vehicle")) from None
     except (ValueError, KeyFileError) as exc:
         raise ConfigError(str(exc)) from None
 
@@ -97,22 +107,52 @@ def cmd_sim(args: argparse.Namespace) -> int:
     return asyncio.run(run_sim(args))
 
 
+def _udp_endpoint(form: str, default_host: str = "127.0.0.1") -> Callable[[str], str]:
+    """argparse type: ``text`` must parse as the vehicle's UDP endpoint (``form``); kept as text."""
+
+    def check(text: str) -> str:
+        from sim.vehicle.config import parse_udp_address
+
+        try:
+            parse_udp_address(text, default_host=default_host)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {form} (port 0..65535), got {text!r}") from None
+        return text
+
+    return check
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sim", help="simulated PX4-like vehicle with a radar plugin on Zenoh")
     p.add_argument("--world", type=Path, default=Path("missions/worlds/paper-room.yaml"))
     p.add_argument(
         "--mission", type=Path, default=None, help="mission YAML (start, frame, array, vehicle id)"
     )
-    p.add_argument("--mavlink-out", default="udp:127.0.0.1:14540", help="where telemetry goes, udp:HOST:PORT")
-    p.add_argument("--mavlink-in", default="14580", help="UDP port (or HOST:PORT) to listen on")
     p.add_argument(
-        "--gcs-out", default=None, help="second telemetry output (like PX4's GCS link), udp:HOST:PORT"
+        "--mavlink-out",
+        type=_udp_endpoint("udp:HOST:PORT"),
+        default="udp:127.0.0.1:14540",
+        help="where telemetry goes, udp:HOST:PORT",
     )
-    p.add_argument("--sysid", type=int, default=1)
+    p.add_argument(
+        "--mavlink-in",
+        type=_udp_endpoint("PORT or HOST:PORT", "0.0.0.0"),
+        default="14580",
+        help="UDP port (or HOST:PORT) to listen on",
+    )
+    p.add_argument(
+        "--gcs-out",
+        type=_udp_endpoint("udp:HOST:PORT"),
+        default=None,
+        help="second telemetry output (like PX4's GCS link), udp:HOST:PORT",
+    )
+    p.add_argument("--sysid", type=system_id, default=1, help="MAVLink system id 1..255")
     p.add_argument("--array", choices=["4x4", "10x10"], default="10x10", help="without --mission")
     p.add_argument("--vehicle-id", default=None, help="default: the mission's, else uav1")
-    p.add_argument("--seed", type=int, default=0, help="measurement streams (same as the mission seed)")
-    p.add_argument("--speedup", type=float, default=1.0, help="sim clock / wall clock")
+    p.add_argument(
+        "--seed", type=seed, default=0, help="measurement streams (same as the mission seed), 0 <= S < 2**32"
+    )
+    p.add_argument("--speedup", type=speedup, default=1.0, help="sim clock / wall clock, 0 < X <= 1000")
     p.add_argument("--signing-key", type=Path, default=None, help="MAVLink 2 signing key file")
     p.add_argument(
         "--no-faults", action="store_true", help="do not declare the radarnav/<id>/sim/fault queryable"
