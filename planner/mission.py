@@ -74,7 +74,11 @@ class MissionArea(BaseModel):
             round((self.y_max_m - self.y_min_m) / self.cell_m) + 1
         )
         if n > MAX_CELLS:
-            raise ValueError(f"{n} cells of {self.cell_m} m, more than {MAX_CELLS}")
+            raise ValueError(
+                f"x_min_m..x_max_m = {self.x_min_m:g}..{self.x_max_m:g}, y_min_m..y_max_m = "
+                f"{self.y_min_m:g}..{self.y_max_m:g} with cell_m = {self.cell_m:g}: {n} cells, "
+                f"more than {MAX_CELLS}"
+            )
         return self
 
     def grid(self) -> Grid:

@@ -62,4 +62,5 @@ def test_bad_arguments_are_named(tmp_path: Path, capsys) -> None:  # type: ignor
     assert main(["map", "--trajectory", "nope", "--out", str(tmp_path)]) == 2
     assert "nope" in capsys.readouterr().err
     assert main(["roc", "--pfa-grid", "0.1,2", "--out", str(tmp_path), "--quiet"]) == 2
-    assert "--pfa-grid value 2.0" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "--pfa-grid" in err and "got 2 in '0.1,2'" in err

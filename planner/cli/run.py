@@ -9,7 +9,7 @@ import logging
 import signal
 from pathlib import Path
 
-from planner.cli.common import add_zenoh_args, zenoh_config_from_args
+from planner.cli.common import add_zenoh_args, make_out_dir, out_dir, seed, zenoh_config_from_args
 from planner.validation import ConfigError
 
 log = logging.getLogger("radarnav.run")
@@ -25,6 +25,7 @@ async def run_daemon(args: argparse.Namespace) -> int:
     from planner.service.radar_link import RadarLink
     from planner.service.signing import KeyFileError, load_signing_key
 
+    # Everything is validated and every endpoint opened before anything is written into --out.
     mission = load_mission(args.mission)
     world_file = getattr(args, "world", None) or mission.world
     if world_file is not None:  # the start-point check of simulate/replay (no world: the first scan decides)
@@ -37,21 +38,34 @@ async def run_daemon(args: argparse.Namespace) -> int:
     except (LinkError, KeyFileError) as exc:
         raise ConfigError(str(exc)) from None
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "mission.yaml").write_text(mission_yaml(mission))
+    if out.exists() and not out.is_dir():  # also checked by the --out type; kept for callers
+        raise ConfigError(f"--out = {str(out)!r} exists and is not a directory")
     conf = zenoh_config_from_args(args)
-    link = MavlinkLink(
-        endpoint, target_system=args.target_system, signing_key=key, tlog_path=out / "mission.tlog"
-    )
-    session = open_session(conf)
-    radar = RadarLink(session, vehicle_id=mission.flight.vehicle_id, radar=mission.radar)
+    link = MavlinkLink(endpoint, target_system=args.target_system, signing_key=key)
     try:
         await link.open()
-        await radar.start()
-        try:
+    except LinkError as exc:
+        raise ConfigError(str(exc)) from None
+    try:
+        session = open_session(conf)
+    except BaseException:
+        await link.close()
+        raise
+    radar = RadarLink(session, vehicle_id=mission.flight.vehicle_id, radar=mission.radar)
+    try:
+        make_out_dir(out)
+        try:  # reads (resumes) a checkpoint in --out: a foreign one is refused before we write
             daemon = MissionDaemon(mission, args.seed, out, link, radar)
         except CheckpointError as exc:
             raise ConfigError(str(exc)) from None
+        (out / "mission.yaml").write_text(mission_yaml(mission))
+        link.attach_tlog(out / "mission.tlog")
+    except BaseException:
+        await link.close()
+        session.close()
+        raise
+    try:
+        await radar.start()
         loop = asyncio.get_running_loop()
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.add_signal_handler(sig, daemon.request_stop)
@@ -78,6 +92,17 @@ def mission_yaml(mission: object) -> str:
     return yaml.safe_dump(data, sort_keys=False)
 
 
+def system_id(text: str) -> int:
+    """A MAVLink system id, 1..255 (argparse type)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a MAVLink system id 1..255, got {text!r}") from None
+    if not 1 <= v <= 255:
+        raise argparse.ArgumentTypeError(f"expected a MAVLink system id 1..255, got {v}")
+    return v
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     return asyncio.run(run_daemon(args))
 
@@ -85,12 +110,22 @@ def cmd_run(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="fly a mission: the companion-computer daemon (MAVLink + Zenoh)")
     p.add_argument("mission", type=Path, help="mission YAML")
-    p.add_argument("--mavlink", default="udpin:0.0.0.0:14540", help="udpin:HOST:PORT or udpout:HOST:PORT")
-    p.add_argument("--target-system", type=int, default=1, help="MAVLink system id of the vehicle")
+    p.add_argument(
+        "--mavlink",
+        default="udpin:0.0.0.0:14540",
+        help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or serial:DEVICE[:BAUD] "
+        "(default baud 57600)",
+    )
+    p.add_argument(
+        "--target-system",
+        type=system_id,
+        default=None,
+        help="MAVLink system id of the vehicle (default: the first autopilot heard)",
+    )
     p.add_argument(
         "--signing-key", type=Path, default=None, help="MAVLink 2 signing key file (32 bytes, mode 600)"
     )
     add_zenoh_args(p)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, required=True, help="run directory (resumes from its checkpoint)")
+    p.add_argument("--seed", type=seed, default=0)
+    p.add_argument("--out", type=out_dir, required=True, help="run directory (resumes from its checkpoint)")
     p.set_defaults(func=cmd_run)

@@ -209,7 +209,7 @@ class MissionDaemon:
             lambda s: s.heartbeat_age_s() < 2.0 and s.position_ned_m is not None, self.flight.step_timeout_s
         )
         if not ok:
-            raise MissionAborted("no HEARTBEAT and LOCAL_POSITION_NED from the vehicle")
+            raise MissionAborted(self.link.silence_reason())
         n, e, d = self.link.state.position_ned_m or (0.0, 0.0, 0.0)
         p = self.frame.ned_to_grid(NedPose(n, e, d))
         pos = (p.x_m, p.y_m)

@@ -45,6 +45,10 @@ class VehicleConfig(BaseModel):
     listen_port: int = Field(14580, ge=0, le=65535)
     gcs_host: str | None = None
     gcs_port: int | None = Field(None, ge=1, le=65535)
+    tcp_listen_host: str = "0.0.0.0"
+    tcp_listen_port: int | None = Field(None, ge=0, le=65535, description="TCP server (0: a free port)")
+    serial_device: str | None = Field(None, description='serial port device, or "pty" (a pseudo-terminal)')
+    serial_baud: int = Field(57600, ge=1200, le=4_000_000)
     accept_mavlink1: bool = False
     signing_key: bytes | None = None
     signing_link_id: int = Field(0, ge=0, le=255)

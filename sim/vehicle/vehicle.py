@@ -147,6 +147,22 @@ class Vehicle:
         )
         self._transport = transport
         self._listen_port = int(transport.get_extra_info("sockname")[1])
+        try:
+            await self.link.start_streams(
+                c.tcp_listen_host, c.tcp_listen_port, c.serial_device, c.serial_baud
+            )
+        except BaseException:
+            self.link.close_streams()
+            transport.close()
+            self._transport = None
+            raise
+        if self.link.tcp_port is not None or self.link.serial_path is not None:
+            log.info(
+                "vehicle %d: MAVLink also on TCP port %s, serial %s",
+                c.sysid,
+                self.link.tcp_port,
+                self.link.serial_path,
+            )
         self._physics_s = self.clock.now()
         self.streams.reset(self._physics_s)
         self._task = asyncio.create_task(self._run(), name=f"sim-vehicle-{c.sysid}")
@@ -170,6 +186,7 @@ class Vehicle:
             task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await task
+        self.link.close_streams()
         if self._transport is not None:
             self._transport.close()
             self._transport = None
