@@ -1,4 +1,5 @@
-"""Simulated radar payload on Zenoh: scans of the true world at the vehicle's true pose.
+"""Simulated radar payload on Zenoh: scans of the true world at the vehicle's true pose, stamped with
+the pose the vehicle reports.
 
 Publishes one scan on ``radarnav/<id>/radar/scan`` each time the vehicle settles on a lattice point,
 answers the queryable ``radarnav/<id>/radar/trigger`` (optionally ``?step=k``) with a scan taken now,
@@ -6,12 +7,15 @@ and holds the liveliness token ``radarnav/<id>/alive`` while it runs (INTERFACES
 
 Measurements equal the offline simulator's:
 
-* **Snapping.** The vehicle's true NED pose is mapped to the grid frame (``MissionFrame``) and snapped
+* **True pose, reported pose.** The world is measured where the vehicle really is
+  (``VehiclePose.true_pose``; the reported pose when the truth is unknown, e.g. beside a real PX4)
+  and the scan is stamped with the pose the vehicle *reports* (``VehiclePose.pose``, its estimate),
+  as a real radar beside PX4 would do it. Without position noise both are the same.
+* **Snapping.** The true NED pose is mapped to the grid frame (``MissionFrame``) and snapped
   to the nearest point of the 1 m UAV lattice (start + integer metres) when within
   ``SNAP_TOL_M`` = 0.10 m; otherwise the true pose is used. The forward model, the proximity verdict
   and the detector are all evaluated at that point, so a vehicle hovering 3 cm off the point gives the
-  same energies as the offline simulator at the exact point. The message still carries the vehicle's
-  reported pose (the planner snaps with the same rule).
+  same energies as the offline simulator at the exact point (the planner snaps with the same rule).
 * **Steps.** The first settled lattice point (the mission start) is step -1, every following settled
   point that differs from the previous one is the next step (0, 1, ...). A trigger ``?step=k`` (or
   ``publish_scan(step=k)``) sets the counter to ``k`` at the current point: that is how the planner
@@ -79,11 +83,29 @@ def on_demand_rngs(seed: int, n: int) -> tuple[np.random.Generator, np.random.Ge
 
 @dataclass(frozen=True)
 class VehiclePose:
-    """The vehicle's true pose at vehicle time ``time_s`` (boot clock), with its NED velocity if known."""
+    """The vehicle's pose at vehicle time ``time_s`` (boot clock), with its NED velocity if known.
+
+    ``pose`` (and the velocity) is what the vehicle reports, its estimate: it stamps the scans and
+    feeds the settle detector. ``true_pose`` is where it really is, if known (the bundled vehicle):
+    the world is measured there. ``nominal_pose``: the undisturbed pose of a settle event of the
+    bundled vehicle (exactly the lattice point it settled on), used to count steps.
+    """
 
     time_s: float
     pose: NedPose
     velocity_ned_m_s: tuple[float, float, float] | None = None
+    true_pose: NedPose | None = None
+    nominal_pose: NedPose | None = None
+
+    @property
+    def measured_pose(self) -> NedPose:
+        """Where the radar measures: the true pose, else the reported one."""
+        return self.true_pose if self.true_pose is not None else self.pose
+
+    @property
+    def lattice_pose(self) -> NedPose:
+        """The pose that names the lattice point for step counting: nominal, else true, else reported."""
+        return self.nominal_pose or self.true_pose or self.pose
 
 
 PoseSource = Callable[[], "VehiclePose | None"]
@@ -340,13 +362,13 @@ class RadarPlugin:
         return self.lattice
 
     def _set_step(self, k: int, vp: VehiclePose) -> None:
-        g = self.frame.ned_to_grid(vp.pose)
+        g = self.frame.ned_to_grid(vp.lattice_pose)
         lat = self._ensure_lattice(g)
         self.step = k
         self._last_index = lat.index(g.x_m, g.y_m)
 
     def _settled(self, vp: VehiclePose) -> ScanMessage | None:
-        g = self.frame.ned_to_grid(vp.pose)
+        g = self.frame.ned_to_grid(vp.lattice_pose)
         lat = self._ensure_lattice(g)
         idx = lat.index(g.x_m, g.y_m)
         if idx == self._last_index:
@@ -360,7 +382,7 @@ class RadarPlugin:
 
     def grid_point(self, vp: VehiclePose) -> Pose:
         """The grid pose the forward model uses: the true pose, snapped to the lattice within tolerance."""
-        g = self.frame.ned_to_grid(vp.pose)
+        g = self.frame.ned_to_grid(vp.measured_pose)
         lat = self._ensure_lattice(g)
         return lat.snap_pose(g, self.snap_tol_m)
 
@@ -438,29 +460,42 @@ class RadarPlugin:
 def attach_to_vehicle(plugin: RadarPlugin, vehicle: Any) -> None:
     """Wire a ``sim.vehicle.Vehicle`` to ``plugin`` (after ``plugin.start()``; any thread/loop).
 
-    The pose source becomes the vehicle's true state (``position_ned``, ``velocity_ned``, ``yaw_rad``,
-    ``time_boot_ms()``) and each settle event of the vehicle (``add_settled_listener``) becomes
-    ``plugin.on_settled`` at the settled pose, on the plugin's loop. Settle events away from the
-    mission altitude (beyond ``SettleConfig.alt_tol_m``) are ignored, like the built-in detector does.
+    The pose source becomes the vehicle's reported state (``estimated_position_ned``,
+    ``estimated_velocity_ned``) with its true position (``position_ned``) as the measurement pose,
+    ``yaw_rad`` and ``time_boot_ms()``; each settle event of the vehicle (``add_settled_listener``)
+    becomes ``plugin.on_settled`` at that moment's reported and true poses (steps counted on the
+    settled nominal pose), on the plugin's loop. Settle events away from the mission altitude (beyond
+    ``SettleConfig.alt_tol_m``) are ignored, like the built-in detector does.
     """
     loop = plugin._loop
     if loop is None:
         raise RuntimeError("RadarPlugin.start() has not run")
 
+    def ned(p: Any, yaw: float) -> NedPose:
+        return NedPose(float(p[0]), float(p[1]), float(p[2]), yaw)
+
     def pose() -> VehiclePose:
-        n, e, d = vehicle.position_ned
+        yaw = vehicle.yaw_rad
         return VehiclePose(
-            vehicle.time_boot_ms() / 1000.0, NedPose(n, e, d, vehicle.yaw_rad), tuple(vehicle.velocity_ned)
+            vehicle.time_boot_ms() / 1000.0,
+            ned(vehicle.estimated_position_ned, yaw),
+            tuple(vehicle.estimated_velocity_ned),
+            true_pose=ned(vehicle.position_ned, yaw),
         )
 
     def on_settled(sp: Any) -> None:  # the vehicle's thread: hand off
+        nominal = NedPose(sp.north_m, sp.east_m, sp.down_m, sp.yaw_rad)
+        true_ned = getattr(sp, "true_ned_m", None)
+        est_ned = getattr(sp, "estimate_ned_m", None)
         vp = VehiclePose(
             vehicle.time_boot_ms() / 1000.0,
-            NedPose(sp.north_m, sp.east_m, sp.down_m, sp.yaw_rad),
-            (0.0, 0.0, 0.0),
+            nominal if est_ned is None else ned(est_ned, sp.yaw_rad),
+            (0.0, 0.0, 0.0) if est_ned is None else tuple(vehicle.estimated_velocity_ned),
+            true_pose=None if true_ned is None else ned(true_ned, sp.yaw_rad),
+            nominal_pose=nominal,
         )
         tol = plugin.detector.config.alt_tol_m
-        if tol is not None and abs(plugin.frame.altitude_error_m(vp.pose)) > tol:
+        if tol is not None and abs(plugin.frame.altitude_error_m(nominal)) > tol:
             log.debug("radar plugin %s: vehicle settled off the mission altitude: %s", plugin.vehicle_id, vp)
             return
         with contextlib.suppress(RuntimeError):  # loop closed during shutdown

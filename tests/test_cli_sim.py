@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import signal
 import subprocess
 import time
@@ -33,7 +34,9 @@ def test_sim_starts_speaks_mavlink_and_exits_cleanly(tmp_path: Path, sig: signal
         assert hb is not None and hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_PX4
         assert time.monotonic() - t0 < 15
         pos = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=5)
-        assert pos is not None and (round(pos.x, 3), round(pos.y, 3)) == (1.0, 4.5)  # the mission start
+        # the mission start, as reported with PX4's stock position noise (on by default; estimation
+        # error 0.08 m per axis, so 0.5 m is > 6 standard deviations)
+        assert pos is not None and math.dist((pos.x, pos.y), (1.0, 4.5)) < 0.5
         proc.send_signal(sig)
         assert proc.wait(timeout=15) == 0
     finally:

@@ -36,7 +36,9 @@ def _blocked(north: float, east: float) -> bool:
 @pytest.mark.timeout(60)
 def test_move_into_blocked_region_stops_before_it_and_is_reported() -> None:
     port = free_udp_port()
-    config = VehicleConfig(remote_port=port, listen_host="127.0.0.1", listen_port=0, speedup=3.0)
+    config = VehicleConfig(
+        position_noise=0.0, remote_port=port, listen_host="127.0.0.1", listen_port=0, speedup=3.0
+    )
     with VehicleRunner(config, is_blocked=_blocked) as runner, client(port) as conn:
         takeoff(conn, runner, ALT_M)
         streamer = SetpointStreamer(conn)
@@ -55,7 +57,8 @@ def test_move_into_blocked_region_stops_before_it_and_is_reported() -> None:
             seq = runner.v.settle_seq
             streamer.set(0.0, 0.0, -ALT_M)
             wait_for(lambda: runner.v.settle_seq > seq, 10, "return to a free point")
-            assert runner.v.position_ned == (0.0, 0.0, -ALT_M) and runner.v.collisions == 1
+            wait_for(lambda: runner.v.position_ned == (0.0, 0.0, -ALT_M), 10, "exact arrival")
+            assert runner.v.collisions == 1
         finally:
             streamer.stop()
 
@@ -95,7 +98,12 @@ def _no_ack_on(sock: socket.socket, seconds: float) -> bool:
 def test_signed_commands_work_and_unsigned_ones_are_rejected() -> None:
     port = free_udp_port()
     config = VehicleConfig(
-        remote_port=port, listen_host="127.0.0.1", listen_port=0, speedup=3.0, signing_key=KEY
+        position_noise=0.0,
+        remote_port=port,
+        listen_host="127.0.0.1",
+        listen_port=0,
+        speedup=3.0,
+        signing_key=KEY,
     )
     with VehicleRunner(config) as runner, client(port, signing_key=KEY) as conn:
         ack = conn.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)

@@ -28,7 +28,12 @@ HOME = (1.0, 4.5, 0.0)
 def test_start_pose_clock_and_fault_switches() -> None:
     port = free_udp_port()
     config = VehicleConfig(
-        remote_port=port, listen_host="127.0.0.1", listen_port=0, speedup=SPEEDUP, home_ned_m=HOME
+        position_noise=0.0,
+        remote_port=port,
+        listen_host="127.0.0.1",
+        listen_port=0,
+        speedup=SPEEDUP,
+        home_ned_m=HOME,
     )
     with VehicleRunner(config) as runner, client(port) as conn:
         v = runner.v

@@ -151,7 +151,12 @@ async def _not(fn: Any) -> bool:
 def test_mavsdk_flies_it_like_px4_and_pymavlink_sees_the_same_modes() -> None:
     port, gcs_port = free_udp_port(), free_udp_port()
     config = VehicleConfig(
-        remote_port=port, listen_host="127.0.0.1", listen_port=0, gcs_port=gcs_port, speedup=SPEEDUP
+        position_noise=0.0,
+        remote_port=port,
+        listen_host="127.0.0.1",
+        listen_port=0,
+        gcs_port=gcs_port,
+        speedup=SPEEDUP,
     )
 
     async def main() -> None:

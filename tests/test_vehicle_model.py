@@ -156,7 +156,7 @@ def test_takeoff_loiter_offboard_loss_land_disarm() -> None:
     sp = OffboardSetpoint(north=1.0, east=0.0, down=-2.5, yaw=0.0)
     t = _run(f, 0.5, t, sp)
     assert f.set_mode(px4_modes.mode_by_name("OFFBOARD"), t) == MavResult.ACCEPTED
-    t = _run(f, 3.0, t, sp)
+    t = _run(f, 7.0, t, sp)  # PX4's exponential approach (MPC_XY_P): exact after ~6 s
     assert f.pos == (1.0, 0.0, -2.5) and f.vel == (0.0, 0.0, 0.0)
     f.params.set("COM_OBL_RC_ACT", OBL_LAND)
     last = t
@@ -182,7 +182,7 @@ def test_collision_stops_before_blocked_region_once() -> None:
     assert f.collisions == 1 and 1.3 < f.pos[0] < 1.5 and f.vel == (0.0, 0.0, 0.0)
     assert any("collision" in text for _, text in texts)
     back = OffboardSetpoint(north=0.0, east=0.0, down=-1.5, yaw=0.0)
-    _run(f, 4.0, t, back)
+    _run(f, 8.0, t, back)
     assert f.pos == (0.0, 0.0, -1.5) and f.collisions == 1
 
 

@@ -3,6 +3,7 @@ with one, and left after COM_OF_LOSS_T into COM_OBL_RC_ACT (Hold by default, Lan
 
 from __future__ import annotations
 
+import math
 import struct
 from typing import Any
 
@@ -32,7 +33,9 @@ def _enter_offboard(conn: MavClient, runner: VehicleRunner, streamer: SetpointSt
     seq = runner.v.settle_seq
     enter_offboard(conn, runner, streamer)
     wait_for(lambda: runner.v.settle_seq > seq, 10, "arrival at the offboard setpoint")
-    assert runner.v.position_ned == (n + 1.0, e, d)
+    assert math.dist(runner.v.position_ned, (n + 1.0, e, d)) <= runner.v.config.settle_tolerance_m
+    # PX4's exponential approach then reaches the setpoint exactly (the noise-free vehicle)
+    wait_for(lambda: runner.v.position_ned == (n + 1.0, e, d), 10, "exact arrival")
 
 
 def _lose_stream(conn: MavClient, runner: VehicleRunner, streamer: SetpointStreamer, expected: str) -> float:
@@ -61,7 +64,9 @@ def _set_int_param(conn: MavClient, name: str, value: int) -> Any:
 @pytest.mark.timeout(90)
 def test_offboard_refused_then_accepted_then_lost_into_hold_and_land() -> None:
     port = free_udp_port()
-    config = VehicleConfig(remote_port=port, listen_host="127.0.0.1", listen_port=0, speedup=SPEEDUP)
+    config = VehicleConfig(
+        position_noise=0.0, remote_port=port, listen_host="127.0.0.1", listen_port=0, speedup=SPEEDUP
+    )
     with VehicleRunner(config) as runner, client(port) as conn:
         takeoff(conn, runner, ALT_M)
         # refused without a prior setpoint stream
@@ -92,7 +97,9 @@ def test_offboard_refused_then_accepted_then_lost_into_hold_and_land() -> None:
 @pytest.mark.timeout(60)
 def test_params_ping_request_message_and_intervals() -> None:
     port = free_udp_port()
-    config = VehicleConfig(remote_port=port, listen_host="127.0.0.1", listen_port=0, speedup=2.0)
+    config = VehicleConfig(
+        position_noise=0.0, remote_port=port, listen_host="127.0.0.1", listen_port=0, speedup=2.0
+    )
     with VehicleRunner(config) as runner, client(port) as conn:
         conn.mav.param_request_list_send(1, 1)
         names = set()

@@ -121,7 +121,9 @@ def _state(runner: VehicleRunner) -> dict[str, Any]:
 @pytest.mark.timeout(120)
 def test_garbage_does_not_crash_or_change_state() -> None:
     port = free_udp_port()
-    config = VehicleConfig(remote_port=port, listen_host="127.0.0.1", listen_port=0, speedup=4.0)
+    config = VehicleConfig(
+        position_noise=0.0, remote_port=port, listen_host="127.0.0.1", listen_port=0, speedup=4.0
+    )
     with VehicleRunner(config) as runner, client(port) as conn:
         takeoff(conn, runner, 1.5)
         before = _state(runner)

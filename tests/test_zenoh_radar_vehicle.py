@@ -79,6 +79,7 @@ async def _with_link(endpoint: str, vehicle_id: str, body) -> list:  # type: ign
 def test_cli_beside_the_simulated_vehicle_gcs_output() -> None:
     port, gcs = free_udp_port(), free_udp_port()
     config = VehicleConfig(
+        position_noise=0.0,
         remote_port=port,
         listen_host="127.0.0.1",
         listen_port=0,
@@ -107,6 +108,7 @@ def test_cli_beside_the_simulated_vehicle_gcs_output() -> None:
 def test_plugin_wired_to_the_vehicle_settle_events() -> None:
     port = free_udp_port()
     config = VehicleConfig(
+        position_noise=0.0,
         remote_port=port,
         listen_host="127.0.0.1",
         listen_port=0,

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from planner.cli.common import make_out_dir, out_dir, seed, speedup
+from planner.cli.sim import add_noise_arg
 from planner.validation import ConfigError
 
 
@@ -38,16 +39,27 @@ class SimHandle:
 
 @contextlib.contextmanager
 def bundled_sim(
-    mission: Path, world: Path, seed: int, speedup: float, log_path: Path, extra: list[str] | None = None
+    mission: Path,
+    world: Path,
+    seed: int,
+    speedup: float,
+    log_path: Path,
+    extra: list[str] | None = None,
+    noise: float = 0.0,
 ) -> Iterator[SimHandle]:
-    """Start ``radarnav sim`` for ``mission`` on free loopback ports and wait until it is ready."""
+    """Start ``radarnav sim`` for ``mission`` on free loopback ports and wait until it is ready.
+
+    ``noise`` is the vehicle's position-noise scale (``radarnav sim --noise``): 0, the default of this
+    harness, is the exact vehicle the live == offline tests need; ``radarnav replay`` passes its own
+    ``--noise`` (default 1, PX4's stock noise)."""
     from planner.protocol.zenoh_config import free_tcp_port
 
     udp_out, udp_in, tcp = free_udp_port(), free_udp_port(), free_tcp_port()
     zenoh_ep = f"tcp/127.0.0.1:{tcp}"
     cmd = [
         sys.executable, "-m", "planner.cli", "sim", "--mission", str(mission), "--world", str(world),
-        "--seed", str(seed), "--speedup", str(speedup), "--mavlink-out", f"udp:127.0.0.1:{udp_out}",
+        "--seed", str(seed), "--speedup", str(speedup), "--noise", str(noise),
+        "--mavlink-out", f"udp:127.0.0.1:{udp_out}",
         "--mavlink-in", f"127.0.0.1:{udp_in}", "--zenoh-listen", zenoh_ep, *(extra or []),
     ]  # fmt: skip
     log = log_path.open("ab")
@@ -82,7 +94,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         raise ConfigError(f"mission {args.mission}: no world file (set `world:` or give --world)")
     check_world(mission, load_world(world), str(args.mission))  # as simulate does, before anything starts
     out = make_out_dir(args.out)
-    with bundled_sim(args.mission, Path(world), args.seed, args.speedup, out / "sim.log") as sim:
+    sim_log = out / "sim.log"
+    with bundled_sim(args.mission, Path(world), args.seed, args.speedup, sim_log, noise=args.noise) as sim:
         run_args = argparse.Namespace(
             mission=args.mission, mavlink=sim.mavlink, target_system=1, signing_key=None, seed=args.seed,
             out=out, zenoh_connect=[sim.zenoh], zenoh_listen=[], zenoh_mode="client", zenoh_config=None,
@@ -96,6 +109,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("mission", type=Path)
     p.add_argument("--world", type=Path, default=None, help="default: the mission's world")
     p.add_argument("--seed", type=seed, default=0, help="0 <= S < 2**32")
+    add_noise_arg(p)
     p.add_argument(
         "--speedup",
         type=speedup,

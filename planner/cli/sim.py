@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import logging
+import math
 import signal
 from collections.abc import Callable
 from pathlib import Path
@@ -18,6 +19,31 @@ from planner.cli.common import add_zenoh_args, seed, speedup, system_id, zenoh_c
 from planner.validation import ConfigError
 
 log = logging.getLogger("radarnav.sim")
+
+NOISE_MAX = 10.0
+
+
+def noise_scale(text: str) -> float:
+    """``--noise``: the vehicle's PX4 position-noise scale, a finite number with 0 <= x <= NOISE_MAX."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(v) or not 0.0 <= v <= NOISE_MAX:
+        raise argparse.ArgumentTypeError(
+            f"expected a finite number with 0 <= noise <= {NOISE_MAX:g}, got {text!r}"
+        )
+    return v
+
+
+def add_noise_arg(p: argparse.ArgumentParser) -> None:
+    """The ``--noise`` option of ``radarnav sim`` and ``radarnav replay``."""
+    p.add_argument(
+        "--noise",
+        type=noise_scale,
+        default=1.0,
+        help="the vehicle's position-noise scale: 1 = PX4's stock sensor noise (default), 0 = exact",
+    )
 
 
 async def run_sim(args: argparse.Namespace) -> int:
@@ -57,6 +83,8 @@ async def run_sim(args: argparse.Namespace) -> int:
             args.mavlink_in,
             args.gcs_out,
             speedup=args.speedup,
+            position_noise=args.noise,
+            seed=args.seed,
             home_ned_m=(home[0], home[1], 0.0),
             signing_key=key,
             sysid=args.sysid,
@@ -88,7 +116,7 @@ async def run_sim(args: argparse.Namespace) -> int:
             await faults.start()
         print(
             f"sim: vehicle {vehicle_id} (sysid {args.sysid}) ready: world {world.name}, array {radar.array}, "
-            f"seed {args.seed}, speedup {args.speedup}, "
+            f"seed {args.seed}, speedup {args.speedup}, noise {args.noise:g}, "
             f"mavlink out {config.remote_host}:{config.remote_port} in {config.listen_port}",
             flush=True,
         )
@@ -153,6 +181,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--seed", type=seed, default=0, help="measurement streams (same as the mission seed), 0 <= S < 2**32"
     )
     p.add_argument("--speedup", type=speedup, default=1.0, help="sim clock / wall clock, 0 < X <= 1000")
+    add_noise_arg(p)
     p.add_argument("--signing-key", type=Path, default=None, help="MAVLink 2 signing key file")
     p.add_argument(
         "--no-faults", action="store_true", help="do not declare the radarnav/<id>/sim/fault queryable"

@@ -136,7 +136,11 @@ class CommandDispatcher:
         return MavResult.DENIED, None
 
     def _altitude_above_ground(self, cmd: Command) -> float | None:
-        """Takeoff altitude above the ground from p7/z (AMSL unless the frame says relative)."""
+        """Takeoff altitude above the ground from p7/z (AMSL unless the frame says relative).
+
+        None for NaN (PX4: MIS_TAKEOFF_ALT above the current altitude). Anything else is passed on
+        as is, also a negative height: PX4 reads COMMAND_LONG's param7 as AMSL, so a relative 1.5
+        lies ~486 m below the ground; it is ACCEPTED and the vehicle does not climb."""
         z = cmd.p7
         if not math.isfinite(z):
             return None

@@ -80,6 +80,14 @@ class VehicleConfig(BaseModel):
     disarm_preflight_s: float = Field(10.0, description="COM_DISARM_PRFLT (<0 disables)")
     rtl_return_alt_m: float = Field(5.0, ge=0.0, description="RTL_RETURN_ALT (PX4 default 60)")
 
+    position_noise: float = Field(
+        1.0,
+        ge=0.0,
+        le=10.0,
+        description="PX4 position-noise scale: 1 = PX4's stock sensor noise, 0 = exact (sim.vehicle.noise)",
+    )
+    seed: int = Field(0, ge=0, description="seed of the noise model (deterministic per physics step)")
+
     settle_tolerance_m: float = Field(0.02, gt=0.0)
     settle_speed_m_s: float = Field(0.02, gt=0.0)
     settle_yaw_tolerance_rad: float = Field(math.radians(2.0), gt=0.0)

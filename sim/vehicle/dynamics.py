@@ -104,3 +104,41 @@ def stopping_point(pos: Sequence[float], vel: Sequence[float], max_accel: float)
         return tuple(pos)
     dist = speed * speed / (2.0 * BRAKE_MARGIN * max_accel)
     return tuple(p + v / speed * dist for p, v in zip(pos, vel, strict=True))
+
+
+XY_VEL_TIME_CONSTANT_S = 1.0 / 6.0
+"""Velocity-loop response of the offboard position controller (lumps PX4's velocity PID, attitude
+and thrust response); with ``RESPONSE_LATENCY_S`` calibrated to PX4's 1 m hop times."""
+RESPONSE_LATENCY_S = 0.4
+"""Delay between an offboard position setpoint's arrival and the controller acting on it (PX4's
+estimator delay, control chain and motor response, lumped)."""
+
+
+def position_control(
+    pos: Sequence[float],
+    vel: Sequence[float],
+    target: Sequence[float],
+    ff_vel: Sequence[float],
+    gain: float,
+    max_speed: float,
+    max_accel: float,
+    dt: float,
+    vel_time_constant_s: float = XY_VEL_TIME_CONSTANT_S,
+) -> tuple[Vec, Vec]:
+    """One step of PX4's cascaded position controller for a direct (offboard) position setpoint.
+
+    PX4's ``mc_pos_control`` has no trajectory smoothing for offboard position setpoints: the velocity
+    setpoint is ``MPC_XY_P * (target - pos)`` (plus feed-forward), capped at the speed limit; the
+    velocity follows it as a first-order loop (``vel_time_constant_s``), the acceleration capped at
+    ``max_accel``. The approach is therefore exponential (rate ``gain``), not time-optimal. Within
+    ``SNAP_DISTANCE_M`` at low speed and without feed-forward the state snaps exactly onto the target.
+    """
+    err = [t - p for t, p in zip(target, pos, strict=True)]
+    if not any(ff_vel) and norm(err) <= SNAP_DISTANCE_M and norm(vel) <= SNAP_SPEED_M_S * 0.1:
+        return tuple(target), tuple(0.0 for _ in pos)
+    vel_sp = limit_norm([gain * e + f for e, f in zip(err, ff_vel, strict=True)], max_speed)
+    k = min(1.0, dt / vel_time_constant_s)
+    dv = limit_norm([(s - v) * k for s, v in zip(vel_sp, vel, strict=True)], max_accel * dt)
+    new_vel = tuple(v + d for v, d in zip(vel, dv, strict=True))
+    new_pos = tuple(p + 0.5 * (v0 + v1) * dt for p, v0, v1 in zip(pos, vel, new_vel, strict=True))
+    return new_pos, new_vel

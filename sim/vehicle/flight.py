@@ -12,12 +12,13 @@ import logging
 import math
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import IntEnum
 
 from planner.protocol import px4_modes
 from planner.protocol.px4_modes import Px4Mode
 from sim.vehicle import dynamics
+from sim.vehicle.noise import PositionNoise, WanderSample
 from sim.vehicle.params import (
     OBL_ALTITUDE,
     OBL_DISARM,
@@ -48,8 +49,6 @@ TAKEOFF_ACCEPT_M = 0.1
 """Vertical distance to the takeoff altitude at which AUTO.TAKEOFF hands over to AUTO.LOITER."""
 RTL_ACCEPT_M = 0.1
 """Distance at which an RTL phase (climb, return) is complete."""
-OFFBOARD_RATE_WINDOW_S = 1.0
-OFFBOARD_MIN_RATE_HZ = 2.0
 TARGET_CHANGE_M = 0.001
 """A position target moving more than this starts a new settle cycle."""
 
@@ -112,7 +111,12 @@ class OffboardSetpoint:
 
 @dataclass(frozen=True)
 class SettledPose:
-    """The pose at which the vehicle came to rest on its position target."""
+    """The pose at which the vehicle came to rest on its position target.
+
+    ``north_m``/``east_m``/``down_m`` are the nominal (undisturbed) state, which is what settles;
+    with position noise the true and the reported position wander around it (``true_ned_m``,
+    ``estimate_ned_m``: their values at that moment; all three equal without noise).
+    """
 
     seq: int
     north_m: float
@@ -120,6 +124,8 @@ class SettledPose:
     down_m: float
     yaw_rad: float
     sim_time_s: float
+    true_ned_m: tuple[float, float, float] | None = None
+    estimate_ned_m: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -143,6 +149,8 @@ class Guidance:
     max_up: float = 1.0
     yaw: float | None = None
     yaw_rate: float | None = None
+    direct: bool = False
+    """Offboard position setpoint: PX4's position controller acts on it directly (no smoothing)."""
 
 
 @dataclass
@@ -150,6 +158,26 @@ class _Offboard:
     setpoint: OffboardSetpoint | None = None
     times: deque[float] = field(default_factory=lambda: deque(maxlen=64))
     last_time: float = -math.inf
+
+
+class _DelayLine:
+    """Values pushed once per physics step, read back ``latency`` seconds later."""
+
+    def __init__(self) -> None:
+        self._items: deque[tuple[float, tuple[float, ...]]] = deque()
+
+    def clear(self) -> None:
+        self._items.clear()
+
+    def push(self, t: float, value: tuple[float, ...]) -> None:
+        self._items.append((t, value))
+
+    def at(self, t: float) -> tuple[float, ...] | None:
+        """The newest value pushed at or before ``t`` (the oldest one if all are newer)."""
+        items = self._items
+        while len(items) >= 2 and items[1][0] <= t + 1e-9:
+            items.popleft()
+        return items[0][1] if items else None
 
 
 class Flight:
@@ -167,12 +195,14 @@ class Flight:
         settle_speed_m_s: float = 0.02,
         settle_yaw_tolerance_rad: float = math.radians(2.0),
         link_time_scale: float = 1.0,
+        noise: PositionNoise | None = None,
     ) -> None:
         self.params = params
-        # Offboard link health (the > 2 Hz rule and COM_OF_LOSS_T) is judged on the companion's wall
-        # clock: with speedup X, one wall second is X sim seconds. A companion streaming at real-time
-        # rates is then judged as PX4 would judge it, whatever the speedup.
+        # Offboard link health (COM_OF_LOSS_T) is judged on the companion's wall clock: with speedup
+        # X, one wall second is X sim seconds. A companion streaming at real-time rates is then
+        # judged as PX4 would judge it, whatever the speedup.
         self.link_time_scale = link_time_scale
+        self.noise = noise if noise is not None and noise.enabled else None
         self.notify = notify
         self.is_blocked = is_blocked
         self.settle_tolerance_m = settle_tolerance_m
@@ -195,7 +225,12 @@ class Flight:
 
     def _reset(self, pos: tuple[float, float, float], yaw: float) -> None:
         """Power-on state: landed and disarmed at ``pos``, boot mode."""
-        self.pos: tuple[float, float, float] = (pos[0], pos[1], self.ground_down_m)
+        # ``nom_pos``/``nom_vel``: the undisturbed (nominal) state that every decision of the state
+        # machine uses; ``pos``/``vel``: the true state, the nominal one plus the noise model's wander
+        # (identical without noise). What the vehicle reports is ``estimate_pos``/``estimate_vel``.
+        self.nom_pos: tuple[float, float, float] = (pos[0], pos[1], self.ground_down_m)
+        self.nom_vel: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self.pos: tuple[float, float, float] = self.nom_pos
         self.vel: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.accel: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.yaw = dynamics.wrap_pi(yaw)
@@ -215,6 +250,14 @@ class Flight:
         self._collision_latch: tuple[object, ...] | None = None
         self._now = 0.0
         self._last_target: tuple[float, float, float] | None = None
+        self._delay = _DelayLine()
+        if self.noise is not None:
+            self.noise.wander.reset()
+
+    @property
+    def now_s(self) -> float:
+        """Sim time of the last physics step."""
+        return self._now
 
     @property
     def mode_name(self) -> str:
@@ -223,8 +266,24 @@ class Flight:
 
     @property
     def altitude_m(self) -> float:
-        """Height above the ground (home) level."""
-        return self.ground_down_m - self.pos[2]
+        """Height of the nominal (undisturbed) state above the ground (home) level."""
+        return self.ground_down_m - self.nom_pos[2]
+
+    @property
+    def estimate_pos(self) -> tuple[float, float, float]:
+        """The position the vehicle reports (its estimate): the truth plus the estimation error."""
+        if self.noise is None:
+            return self.pos
+        e = self.noise.estimate.position_m
+        return (self.pos[0] + e[0], self.pos[1] + e[1], self.pos[2] + e[2])
+
+    @property
+    def estimate_vel(self) -> tuple[float, float, float]:
+        """The velocity the vehicle reports: the true velocity plus the estimation error."""
+        if self.noise is None:
+            return self.vel
+        e = self.noise.estimate.velocity_m_s
+        return (self.vel[0] + e[0], self.vel[1] + e[1], self.vel[2] + e[2])
 
     @property
     def landed_state(self) -> LandedState:
@@ -255,6 +314,7 @@ class Flight:
         log.info("mode %s -> %s (%s)", self.mode.name, new.name, reason)
         self.mode = new
         self._collision_latch = None
+        self._delay.clear()
         stop = self._stopping_point()
         if new.name in HOLD_MODES or new.name in ("AUTO.LAND", "AUTO.MISSION"):
             self._hold = stop
@@ -264,10 +324,11 @@ class Flight:
         self._changed()
 
     def _stopping_point(self) -> tuple[float, float, float]:
+        pos, vel = self.nom_pos, self.nom_vel
         if not self.in_air:
-            return self.pos
-        n, e = dynamics.stopping_point(self.pos[:2], self.vel[:2], self.params.value("MPC_ACC_HOR"))
-        (d,) = dynamics.stopping_point(self.pos[2:], self.vel[2:], self.params.value("MPC_ACC_UP_MAX"))
+            return pos
+        n, e = dynamics.stopping_point(pos[:2], vel[:2], self.params.value("MPC_ACC_HOR"))
+        (d,) = dynamics.stopping_point(pos[2:], vel[2:], self.params.value("MPC_ACC_UP_MAX"))
         return n, e, min(d, self.ground_down_m)
 
     def _start_rtl(self, stop: tuple[float, float, float]) -> None:
@@ -280,11 +341,15 @@ class Flight:
         self._rtl_down = min(stop[2], self.ground_down_m - self.params.value("RTL_RETURN_ALT"))
 
     def offboard_signal_ok(self, now: float) -> bool:
-        """True when setpoints arrived at > 2 Hz over the last second and the latest is fresh."""
-        window = OFFBOARD_RATE_WINDOW_S * self.link_time_scale
-        recent = [t for t in self.offboard.times if now - window < t <= now + 1.0]
-        fresh = now - self.offboard.last_time <= self.params.value("COM_OF_LOSS_T") * self.link_time_scale
-        return fresh and len(recent) > OFFBOARD_MIN_RATE_HZ * OFFBOARD_RATE_WINDOW_S
+        """PX4's rule (``offboardCheck.cpp``): the newest setpoint is younger than COM_OF_LOSS_T.
+
+        There is no rate requirement: one single setpoint makes OFFBOARD available for COM_OF_LOSS_T
+        (observed on a PX4 v1.16 SIH SITL: MAVSDK's ``set_position_ned`` then ``start()`` at once is
+        accepted, a 1.5 Hz stream keeps OFFBOARD). Judged on the companion's wall clock.
+        """
+        if self.offboard.setpoint is None:
+            return False
+        return now - self.offboard.last_time < self.params.value("COM_OF_LOSS_T") * self.link_time_scale
 
     def set_mode(self, mode: Px4Mode, now: float) -> MavResult:
         """Handle a mode-change request (DO_SET_MODE); returns the MAV_RESULT."""
@@ -301,10 +366,12 @@ class Flight:
         return MavResult.ACCEPTED
 
     def _request_offboard(self, now: float) -> MavResult:
+        """PX4 (``UserModeIntention::change``) always allows a mode change while disarmed; armed,
+        OFFBOARD needs a fresh setpoint. Disarmed in OFFBOARD without one, arming is refused."""
         if self.refuse_offboard:
             self.notify(SEVERITY_CRITICAL, "Switching to Offboard is refused")
             return MavResult.TEMPORARILY_REJECTED
-        if not self.offboard_signal_ok(now) or self.offboard.setpoint is None:
+        if self.armed and not self.offboard_signal_ok(now):
             self.notify(SEVERITY_CRITICAL, "Switching to Offboard is currently not available")
             return MavResult.TEMPORARILY_REJECTED
         self._enter("OFFBOARD", "commanded")
@@ -327,16 +394,26 @@ class Flight:
         if self.refuse_arm and not force:
             self.notify(SEVERITY_CRITICAL, "Arming denied: pre-flight checks failed")
             return MavResult.TEMPORARILY_REJECTED
+        if not force and not self.can_arm(self._now):
+            self.notify(SEVERITY_CRITICAL, "Arming denied: offboard control signal lost")
+            return MavResult.TEMPORARILY_REJECTED
         self.armed = True
         self.has_flown = self.in_air
         self.landed_timer_s = 0.0
         if not self.in_air:
-            self.home_ned_m = self.pos
+            self.home_ned_m = self.nom_pos
             self.home_yaw_rad = self.yaw
         log.info("armed (mode %s)", self.mode.name)
         self.notify(SEVERITY_INFO, "Armed by external command")
         self._changed()
         return MavResult.ACCEPTED
+
+    def can_arm(self, now: float) -> bool:
+        """PX4's arming check of the current mode (SYS_STATUS PREARM_CHECK): no fault switch, and in
+        OFFBOARD a fresh setpoint."""
+        if self.refuse_arm:
+            return False
+        return self.mode.name != "OFFBOARD" or self.offboard_signal_ok(now)
 
     def disarm(self, force: bool = False, reason: str = "external command") -> MavResult:
         """Disarm; refused in the air unless forced (PX4 magic 21196)."""
@@ -356,13 +433,29 @@ class Flight:
     def _fall_to_ground(self) -> None:
         log.warning("vehicle fell to the ground at N=%.2f E=%.2f", self.pos[0], self.pos[1])
         self.pos = (self.pos[0], self.pos[1], self.ground_down_m)
+        self.nom_pos, self.nom_vel = self.pos, (0.0, 0.0, 0.0)
         self.vel = (0.0, 0.0, 0.0)
         self.in_air = False
+        if self.noise is not None:
+            self.noise.wander.reset()
 
     def takeoff(self, altitude_m: float | None) -> MavResult:
-        """AUTO.TAKEOFF to ``altitude_m`` above ground (MIS_TAKEOFF_ALT if None or not > 0)."""
-        if altitude_m is None or not math.isfinite(altitude_m) or altitude_m <= 0.0:
-            altitude_m = self.params.value("MIS_TAKEOFF_ALT")
+        """AUTO.TAKEOFF to ``altitude_m`` above the ground (home) level, as PX4's navigator does it.
+
+        ``None`` (NaN param7): the current altitude + MIS_TAKEOFF_ALT. A target below the current
+        altitude (below the ground, e.g. a relative height sent as param7, which PX4 reads as AMSL) is
+        accepted and replaced by the current altitude, with "Already higher than takeoff altitude"
+        (``takeoff.cpp``): on the ground the vehicle then stays there in AUTO.TAKEOFF, armed, until
+        COM_DISARM_PRFLT disarms it (observed on a PX4 v1.16 SIH SITL).
+        """
+        current_m = self.altitude_m
+        if altitude_m is None or not math.isfinite(altitude_m):
+            altitude_m = current_m + self.params.value("MIS_TAKEOFF_ALT")
+            self.notify(SEVERITY_INFO, f"Using default takeoff altitude: {altitude_m - current_m:.1f} m")
+        if altitude_m < current_m:
+            log.info("takeoff to %.2f m below the current %.2f m: not descending", altitude_m, current_m)
+            self.notify(SEVERITY_CRITICAL, "Already higher than takeoff altitude")
+            altitude_m = current_m
         stop = self._stopping_point()
         self._hold = (stop[0], stop[1], self.ground_down_m - altitude_m)
         self._hold_yaw = self.yaw
@@ -389,7 +482,7 @@ class Flight:
         if not (self.armed and self.in_air):
             return MavResult.TEMPORARILY_REJECTED
         self._enter("AUTO.LOITER", "reposition")
-        target_down = self.pos[2] if down is None else min(down, self.ground_down_m)
+        target_down = self.nom_pos[2] if down is None else min(down, self.ground_down_m)
         self._hold = (north, east, target_down)
         if yaw is not None:
             self._hold_yaw = dynamics.wrap_pi(yaw)
@@ -404,7 +497,7 @@ class Flight:
     def reboot(self) -> None:
         """Reboot: disarmed, landed below the current position, boot mode, setpoints forgotten."""
         log.info("reboot (was %s, %s)", self.mode.name, "armed" if self.armed else "disarmed")
-        pos, yaw = self.pos, self.yaw
+        pos, yaw = self.nom_pos, self.yaw
         self._reset(pos, yaw)
         self._changed()
 
@@ -413,16 +506,24 @@ class Flight:
     def step(self, dt: float, now: float) -> None:
         """Advance the vehicle by ``dt`` seconds of sim time ending at ``now``."""
         self._now = now
+        if self.noise is not None:
+            self.noise.step(dt)
+            if not self.in_air:
+                self.noise.wander.reset()
         self._check_offboard_loss(now)
         if not self.armed:
-            self.vel = (0.0, 0.0, 0.0)
+            self.vel = self.nom_vel = (0.0, 0.0, 0.0)
             self.accel = (0.0, 0.0, 0.0)
             self.yaw_rate = 0.0
             self._update_settled(None, None, now)
             return
         guidance = self._guidance()
+        if guidance.direct:
+            h = guidance.h_pos or (math.nan, math.nan)
+            self._delay.push(now, (h[0], h[1], math.nan if guidance.v_pos is None else guidance.v_pos))
         if not self.in_air and not self._wants_liftoff(guidance):
             self.vel, self.accel, self.yaw_rate = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0
+            self.nom_vel = self.vel
         else:
             self._integrate(guidance, dt)
             self._detect_ground(guidance)
@@ -432,8 +533,8 @@ class Flight:
         self._update_settled(target, guidance.yaw, now)
 
     def _check_offboard_loss(self, now: float) -> None:
-        if self.mode.name != "OFFBOARD":
-            return
+        if self.mode.name != "OFFBOARD" or not self.armed:
+            return  # PX4 runs no failsafe action while disarmed
         if now - self.offboard.last_time <= self.params.value("COM_OF_LOSS_T") * self.link_time_scale:
             return
         action = self.params.int_value("COM_OBL_RC_ACT")
@@ -465,6 +566,7 @@ class Flight:
 
     def _offboard_guidance(self, g: Guidance) -> None:
         sp = self.offboard.setpoint or OffboardSetpoint()
+        g.direct = True
         if math.isfinite(sp.north) and math.isfinite(sp.east):
             g.h_pos = (sp.north, sp.east)
         elif math.isfinite(sp.vn) and math.isfinite(sp.ve):
@@ -493,7 +595,7 @@ class Flight:
         else:
             g.h_pos, g.v_vel = (home[0], home[1]), self.params.value("MPC_LAND_SPEED")
             if not self.in_air:
-                g.h_pos = self.pos[:2]
+                g.h_pos = self.nom_pos[:2]
 
     def _wants_liftoff(self, g: Guidance) -> bool:
         if g.v_pos is not None:
@@ -501,34 +603,115 @@ class Flight:
         return g.v_vel is not None and g.v_vel < 0.0
 
     def _integrate(self, g: Guidance, dt: float) -> None:
+        """One physics step of the nominal state, then of the true one (nominal + wander)."""
         old_vel = self.vel
-        n_e, v_ne = self._horizontal(g, dt)
-        d, vd = self._vertical(g, dt)
-        n_e, v_ne = self._collide(g, n_e, v_ne, d)
-        self.pos = (n_e[0], n_e[1], d)
-        self.vel = (v_ne[0], v_ne[1], vd)
+        ctl = self._delayed(g)
+        n_e, v_ne, d, vd = self._advance(ctl, dt, self.nom_pos, self.nom_vel, None)
+        n_e, v_ne, collided = self._collide(ctl, n_e, v_ne, d)
+        self.nom_pos = (n_e[0], n_e[1], d)
+        self.nom_vel = (v_ne[0], v_ne[1], vd)
+        if self.noise is None or not self.in_air:
+            self.pos, self.vel = self.nom_pos, self.nom_vel
+        else:
+            self._integrate_truth(ctl, dt, collided)
         v = self.vel
         self.accel = ((v[0] - old_vel[0]) / dt, (v[1] - old_vel[1]) / dt, (v[2] - old_vel[2]) / dt)
         self._turn(g, dt)
 
-    def _horizontal(self, g: Guidance, dt: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        vmax, amax = self.params.value("MPC_XY_VEL_MAX"), self.params.value("MPC_ACC_HOR")
-        pos, vel = self.pos[:2], self.vel[:2]
-        if g.h_pos is not None:
-            return dynamics.approach(pos, vel, g.h_pos, vmax, amax, dt)
-        target = dynamics.limit_norm(g.h_vel or (0.0, 0.0), vmax)
-        return dynamics.track_velocity(pos, vel, target, amax, dt)
+    def _integrate_truth(self, ctl: Guidance, dt: float, collided: bool) -> None:
+        """The true state follows the wander-disturbed target; the wander never causes a collision:
+        where the disturbed step would enter a blocked point the wander is dropped (reset) and the
+        undisturbed step is taken, and if that is blocked too the vehicle stops there (not counted:
+        collisions stay command-driven, decided on the nominal state)."""
+        assert self.noise is not None
+        old = self.pos
+        n_e, v_ne, d, vd = self._advance(ctl, dt, self.pos, self.vel, self.noise.wander.sample())
+        blocked = self.is_blocked
+        if collided:
+            n_e, v_ne = old[:2], (0.0, 0.0)
+        elif blocked is not None and blocked(n_e[0], n_e[1]) and not blocked(old[0], old[1]):
+            self.noise.wander.reset()
+            n_e, v_ne, d, vd = self._advance(ctl, dt, self.pos, self.vel, None)
+            if blocked(n_e[0], n_e[1]):
+                n_e, v_ne = old[:2], (0.0, 0.0)
+        self.pos = (n_e[0], n_e[1], d)
+        self.vel = (v_ne[0], v_ne[1], vd)
 
-    def _vertical(self, g: Guidance, dt: float) -> tuple[float, float]:
+    def _delayed(self, g: Guidance) -> Guidance:
+        """The guidance the controller acts on: an offboard position setpoint takes effect
+        ``dynamics.RESPONSE_LATENCY_S`` after its arrival (PX4's control chain, lumped)."""
+        if not g.direct:
+            return g
+        value = self._delay.at(self._now - dynamics.RESPONSE_LATENCY_S)
+        if value is None:
+            return g
+        h_pos, v_pos = g.h_pos, g.v_pos
+        if h_pos is not None and math.isfinite(value[0]):
+            h_pos = (value[0], value[1])
+        if v_pos is not None and math.isfinite(value[2]):
+            v_pos = value[2]
+        return replace(g, h_pos=h_pos, v_pos=v_pos)
+
+    def _advance(
+        self,
+        g: Guidance,
+        dt: float,
+        pos: tuple[float, float, float],
+        vel: tuple[float, float, float],
+        wander: WanderSample | None,
+    ) -> tuple[tuple[float, ...], tuple[float, ...], float, float]:
+        n_e, v_ne = self._horizontal(g, dt, pos, vel, wander)
+        d, vd = self._vertical(g, dt, pos, vel, wander)
+        return n_e, v_ne, d, vd
+
+    def _horizontal(
+        self,
+        g: Guidance,
+        dt: float,
+        pos3: tuple[float, float, float],
+        vel3: tuple[float, float, float],
+        wander: WanderSample | None,
+    ) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        p = self.params
+        vmax, amax = p.value("MPC_XY_VEL_MAX"), p.value("MPC_ACC_HOR")
+        pos, vel = pos3[:2], vel3[:2]
+        off, rate = (0.0, 0.0), (0.0, 0.0)
+        if wander is not None:
+            off, rate = wander.offset_m[:2], wander.rate_m_s[:2]
+        if g.h_pos is not None:
+            target = (g.h_pos[0] + off[0], g.h_pos[1] + off[1])
+            if g.direct:
+                return dynamics.position_control(pos, vel, target, rate, p.value("MPC_XY_P"), vmax, amax, dt)
+            return dynamics.approach(pos, vel, target, vmax, amax, dt)
+        h_vel = g.h_vel or (0.0, 0.0)
+        target_vel = dynamics.limit_norm((h_vel[0] + rate[0], h_vel[1] + rate[1]), vmax)
+        return dynamics.track_velocity(pos, vel, target_vel, amax, dt)
+
+    def _vertical(
+        self,
+        g: Guidance,
+        dt: float,
+        pos3: tuple[float, float, float],
+        vel3: tuple[float, float, float],
+        wander: WanderSample | None,
+    ) -> tuple[float, float]:
         p = self.params
         max_dn = p.value("MPC_Z_VEL_MAX_DN")
-        down, vd = self.pos[2], self.vel[2]
+        down, vd = pos3[2], vel3[2]
+        off, rate = (wander.offset_m[2], wander.rate_m_s[2]) if wander is not None else (0.0, 0.0)
         if g.v_pos is not None:
-            up = g.v_pos < down
+            target_down = g.v_pos + off
+            up = target_down < down
             amax = p.value("MPC_ACC_UP_MAX") if up else p.value("MPC_ACC_DOWN_MAX")
-            down, vd = dynamics.approach_vertical(down, vd, g.v_pos, g.max_up, max_dn, amax, dt)
+            if g.direct:
+                limit = g.max_up if up else max_dn
+                (down,), (vd,) = dynamics.position_control(
+                    (down,), (vd,), (target_down,), (rate,), p.value("MPC_Z_P"), limit, amax, dt
+                )
+            else:
+                down, vd = dynamics.approach_vertical(down, vd, target_down, g.max_up, max_dn, amax, dt)
         else:
-            target = max(-g.max_up, min(max_dn, g.v_vel or 0.0))
+            target = max(-g.max_up, min(max_dn, (g.v_vel or 0.0) + rate))
             (down,), (vd,) = dynamics.track_velocity(
                 (down,), (vd,), (target,), p.value("MPC_ACC_DOWN_MAX"), dt
             )
@@ -552,22 +735,23 @@ class Flight:
 
     def _collide(
         self, g: Guidance, n_e: tuple[float, ...], v_ne: tuple[float, ...], down: float
-    ) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        """Apply the world: a move into a blocked point stops the vehicle at its last free position."""
-        old = self.pos[:2]
+    ) -> tuple[tuple[float, ...], tuple[float, ...], bool]:
+        """Apply the world to the nominal step: a move into a blocked point stops the vehicle at its
+        last free position. Returns (position, velocity, stopped by a collision)."""
+        old = self.nom_pos[:2]
         key = self._command_key(g)
         if self._collision_latch is not None:
             if self._collision_latch == key:
-                return old, (0.0, 0.0)
+                return old, (0.0, 0.0), True
             self._collision_latch = None
         if self.is_blocked is None or tuple(n_e) == old:
-            return n_e, v_ne
+            return n_e, v_ne, False
         if not self.is_blocked(n_e[0], n_e[1]) or self.is_blocked(old[0], old[1]):
-            return n_e, v_ne
+            return n_e, v_ne, False
         self._collision_latch = key
         self.collisions += 1
         self._report_collision((old[0], old[1], down), (n_e[0], n_e[1]))
-        return old, (0.0, 0.0)
+        return old, (0.0, 0.0), True
 
     def _report_collision(self, stopped: tuple[float, float, float], blocked: tuple[float, float]) -> None:
         log.warning(
@@ -584,7 +768,7 @@ class Flight:
             listener(event)
 
     def _detect_ground(self, g: Guidance) -> None:
-        at_ground = self.pos[2] >= self.ground_down_m - 1e-4
+        at_ground = self.nom_pos[2] >= self.ground_down_m - 1e-4
         if not self.in_air:
             if self.altitude_m > LIFTOFF_M:
                 self.in_air = True
@@ -593,11 +777,12 @@ class Flight:
                 self._changed()
             return
         if at_ground and not self._wants_liftoff(g):
-            self.pos = (self.pos[0], self.pos[1], self.ground_down_m)
-            self.vel = (0.0, 0.0, 0.0)
+            self.nom_pos = (self.nom_pos[0], self.nom_pos[1], self.ground_down_m)
+            self.nom_vel = (0.0, 0.0, 0.0)
+            self.pos, self.vel = self.nom_pos, self.nom_vel  # the wander ends on the ground
             self.in_air = False
             self.landed_timer_s = 0.0
-            log.info("landed at N=%.2f E=%.2f (mode %s)", self.pos[0], self.pos[1], self.mode.name)
+            log.info("landed at N=%.2f E=%.2f (mode %s)", self.nom_pos[0], self.nom_pos[1], self.mode.name)
             self.notify(SEVERITY_INFO, "Landing detected")
             self._changed()
 
@@ -606,7 +791,7 @@ class Flight:
         if (
             name == "AUTO.TAKEOFF"
             and self.in_air
-            and abs(self.pos[2] - self._takeoff_down) < TAKEOFF_ACCEPT_M
+            and abs(self.nom_pos[2] - self._takeoff_down) < TAKEOFF_ACCEPT_M
         ):
             self.notify(SEVERITY_INFO, "Takeoff complete")
             self._hold_yaw = self.yaw
@@ -617,13 +802,13 @@ class Flight:
             self._rtl_progress()
 
     def _rtl_progress(self) -> None:
-        if self._rtl_phase == RtlPhase.CLIMB and abs(self.pos[2] - self._rtl_down) < RTL_ACCEPT_M:
+        if self._rtl_phase == RtlPhase.CLIMB and abs(self.nom_pos[2] - self._rtl_down) < RTL_ACCEPT_M:
             self._rtl_phase = RtlPhase.RETURN
             log.info("RTL: return altitude reached, returning home")
         elif self._rtl_phase == RtlPhase.RETURN:
             home = self.home_ned_m
-            dist = math.hypot(self.pos[0] - home[0], self.pos[1] - home[1])
-            if dist < RTL_ACCEPT_M and dynamics.norm(self.vel[:2]) < 0.2:
+            dist = math.hypot(self.nom_pos[0] - home[0], self.nom_pos[1] - home[1])
+            if dist < RTL_ACCEPT_M and dynamics.norm(self.nom_vel[:2]) < 0.2:
                 self._rtl_phase = RtlPhase.LAND
                 log.info("RTL: home reached, landing")
                 self._changed()
@@ -657,7 +842,7 @@ class Flight:
         if ok and not self.settled:
             self.settled = True
             self.settle_seq += 1
-            pose = SettledPose(self.settle_seq, *self.pos, self.yaw, now)
+            pose = SettledPose(self.settle_seq, *self.nom_pos, self.yaw, now, self.pos, self.estimate_pos)
             log.debug("settled #%d at %s", pose.seq, pose)
             for listener in list(self.settled_listeners):
                 listener(pose)
@@ -667,8 +852,8 @@ class Flight:
     def _is_at(self, target: tuple[float, float, float] | None, yaw_target: float | None) -> bool:
         if target is None or not (self.armed and self.in_air):
             return False
-        err = dynamics.norm([a - b for a, b in zip(self.pos, target, strict=True)])
-        if err > self.settle_tolerance_m or dynamics.norm(self.vel) > self.settle_speed_m_s:
+        err = dynamics.norm([a - b for a, b in zip(self.nom_pos, target, strict=True)])
+        if err > self.settle_tolerance_m or dynamics.norm(self.nom_vel) > self.settle_speed_m_s:
             return False
         if yaw_target is None:
             return True

@@ -58,7 +58,7 @@ CAPABILITIES = (
     | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
     | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
 )
-FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255  # "v1.15.0 official"
+FLIGHT_SW_VERSION = (1 << 24) | (16 << 16) | (0 << 8) | 255  # "v1.16.0 official"
 
 
 @dataclass
@@ -176,17 +176,17 @@ class TelemetryBuilder:
         )
 
     def local_position_ned(self) -> Message:
-        """LOCAL_POSITION_NED."""
-        (n, e, d), (vn, ve, vd) = self.flight.pos, self.flight.vel
+        """LOCAL_POSITION_NED: the estimate (truth + the noise model's estimation error)."""
+        (n, e, d), (vn, ve, vd) = self.flight.estimate_pos, self.flight.estimate_vel
         return M.MAVLink_local_position_ned_message(self.boot_time_ms(), n, e, d, vn, ve, vd)
 
     def global_position_int(self) -> Message:
-        """GLOBAL_POSITION_INT."""
+        """GLOBAL_POSITION_INT (the estimate)."""
         f = self.flight
-        lat, lon, alt = self._geo(f.pos)
+        lat, lon, alt = self._geo(f.estimate_pos)
         _, _, home_alt = self._geo(f.home_ned_m)
         hdg = int(round(math.degrees(f.yaw) % 360.0 * 100)) % 36000
-        vn, ve, vd = (int(round(v * 100)) for v in f.vel)
+        vn, ve, vd = (int(round(v * 100)) for v in f.estimate_vel)
         return M.MAVLink_global_position_int_message(
             self.boot_time_ms(),
             int(round(lat * 1e7)),
@@ -200,11 +200,12 @@ class TelemetryBuilder:
         )
 
     def gps_raw_int(self) -> Message:
-        """GPS_RAW_INT (3D fix, 12 satellites)."""
+        """GPS_RAW_INT (3D fix, 12 satellites; the estimate stands in for the receiver's solution)."""
         f = self.flight
-        lat, lon, alt = self._geo(f.pos)
-        speed_cm_s = int(round(math.hypot(f.vel[0], f.vel[1]) * 100))
-        cog = int(round(math.degrees(math.atan2(f.vel[1], f.vel[0])) % 360.0 * 100)) % 36000
+        lat, lon, alt = self._geo(f.estimate_pos)
+        vel = f.estimate_vel
+        speed_cm_s = int(round(math.hypot(vel[0], vel[1]) * 100))
+        cog = int(round(math.degrees(math.atan2(vel[1], vel[0])) % 360.0 * 100)) % 36000
         return M.MAVLink_gps_raw_int_message(
             self.boot_time_ms() * 1000,
             3,
@@ -219,12 +220,14 @@ class TelemetryBuilder:
         )
 
     def altitude(self) -> Message:
-        """ALTITUDE."""
+        """ALTITUDE (the estimate)."""
         f = self.flight
-        _, _, amsl = self._geo(f.pos)
+        est = f.estimate_pos
+        _, _, amsl = self._geo(est)
         _, _, home_amsl = self._geo(f.home_ned_m)
+        clearance = f.ground_down_m - est[2]
         return M.MAVLink_altitude_message(
-            self.boot_time_ms() * 1000, amsl, amsl, -f.pos[2], amsl - home_amsl, math.nan, f.altitude_m
+            self.boot_time_ms() * 1000, amsl, amsl, -est[2], amsl - home_amsl, math.nan, clearance
         )
 
     def extended_sys_state(self) -> Message:
@@ -232,13 +235,20 @@ class TelemetryBuilder:
         return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, int(self.flight.landed_state))
 
     def sys_status(self) -> Message:
-        """SYS_STATUS."""
+        """SYS_STATUS as PX4 fills it (``SYS_STATUS.hpp``): sensors present / enabled / healthy, and
+        MAV_SYS_STATUS_PREARM_CHECK in ``health`` while the current mode can be armed.
+
+        MAVSDK 4.1 derives its ``telemetry.health()`` from this (GPS present and healthy: global
+        position ok; gyro / accel / mag bits: calibration ok; PREARM_CHECK: armable), from
+        LOCAL_POSITION_NED (local position ok) and HOME_POSITION (home position ok).
+        """
         b, f = self.battery, self.flight
         current_ca = int(round(b.current_a(f.armed, f.in_air) * 100))
+        health = _SENSORS | (M.MAV_SYS_STATUS_PREARM_CHECK if f.can_arm(f.now_s) else 0)
         return M.MAVLink_sys_status_message(
             _SENSORS,
             _SENSORS,
-            _SENSORS,
+            health,
             250,
             int(round(b.voltage_v * 1000)),
             current_ca,
@@ -292,7 +302,7 @@ class TelemetryBuilder:
         )
 
     def autopilot_version(self) -> Message:
-        """AUTOPILOT_VERSION (PX4-like capabilities, version 1.15.0)."""
+        """AUTOPILOT_VERSION (PX4-like capabilities, version 1.16.0)."""
         uid = 0x5241444152000000 | self.config.sysid
         return M.MAVLink_autopilot_version_message(
             CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, uid, [0] * 18

@@ -27,6 +27,7 @@ from sim.vehicle.config import VehicleConfig
 from sim.vehicle.flight import BlockedFn, Collision, Flight, LandedState, OffboardSetpoint, SettledPose
 from sim.vehicle.geo import geo_to_ned
 from sim.vehicle.link import Address, MavlinkUdpLink
+from sim.vehicle.noise import PositionNoise
 from sim.vehicle.params import ParamStore, decode_value, default_params
 from sim.vehicle.telemetry import (
     DEFAULT_RATES_HZ,
@@ -96,6 +97,7 @@ class Vehicle:
             c.settle_speed_m_s,
             c.settle_yaw_tolerance_rad,
             link_time_scale=c.speedup,
+            noise=PositionNoise(c.position_noise, c.seed),
         )
         self.battery = Battery(c.battery_cells, c.battery_drain_pct_per_min)
         self._boot_sim_s = self.clock.now()
@@ -219,6 +221,21 @@ class Vehicle:
     def velocity_ned(self) -> tuple[float, float, float]:
         """True velocity, local NED m/s."""
         return self.flight.vel
+
+    @property
+    def estimated_position_ned(self) -> tuple[float, float, float]:
+        """The position the vehicle reports (LOCAL_POSITION_NED): truth + estimation error."""
+        return self.flight.estimate_pos
+
+    @property
+    def estimated_velocity_ned(self) -> tuple[float, float, float]:
+        """The velocity the vehicle reports (LOCAL_POSITION_NED)."""
+        return self.flight.estimate_vel
+
+    @property
+    def nominal_position_ned(self) -> tuple[float, float, float]:
+        """The undisturbed position (what settles; equals the truth without position noise)."""
+        return self.flight.nom_pos
 
     @property
     def yaw_rad(self) -> float:
@@ -497,7 +514,7 @@ class Vehicle:
             return sp
         yaw = self.flight.yaw if frame in (M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED) else 0.0
         cy, sy = math.cos(yaw), math.sin(yaw)
-        n0, e0, d0 = self.flight.pos
+        n0, e0, d0 = self.flight.estimate_pos  # offsets are relative to PX4's estimate
         return OffboardSetpoint(
             n0 + cy * sp.north - sy * sp.east,
             e0 + sy * sp.north + cy * sp.east,
