@@ -244,7 +244,7 @@ def test_busy_ports_and_missing_devices_are_link_errors() -> None:
                 with pytest.raises(LinkError) as err:
                     await link.open()
                 msg = str(err.value)
-                assert msg.startswith(f"--mavlink {Endpoint.parse(text)}:") and fragment in msg, msg
+                assert msg.startswith(f"--mavlink {str(Endpoint.parse(text))!r}:") and fragment in msg, msg
                 assert "\n" not in msg
 
     run(main)

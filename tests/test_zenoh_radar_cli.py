@@ -151,7 +151,7 @@ def test_cli_exits_cleanly_on_signal(sig: signal.Signals) -> None:
 @pytest.mark.parametrize(
     ("args", "text"),
     [
-        (["--mavlink", "tcp:1.2.3.4:5", "--zenoh-connect", "tcp/127.0.0.1:1"], "--mavlink 'tcp:1.2.3.4:5'"),
+        (["--mavlink", "tcp:1.2.3.4", "--zenoh-connect", "tcp/127.0.0.1:1"], "--mavlink 'tcp:1.2.3.4'"),
         (["--mavlink", "udpin:127.0.0.1:99999", "--zenoh-connect", "tcp/127.0.0.1:1"], "port 99999"),
         (["--start", "50,50", "--zenoh-connect", "tcp/127.0.0.1:1"], "--start [50.0, 50.0]"),
         (["--start", "1", "--zenoh-connect", "tcp/127.0.0.1:1"], "--start: expected X,Y"),

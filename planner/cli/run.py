@@ -9,7 +9,14 @@ import logging
 import signal
 from pathlib import Path
 
-from planner.cli.common import add_zenoh_args, make_out_dir, out_dir, seed, zenoh_config_from_args
+from planner.cli.common import (
+    add_zenoh_args,
+    make_out_dir,
+    out_dir,
+    seed,
+    system_id,
+    zenoh_config_from_args,
+)
 from planner.validation import ConfigError
 
 log = logging.getLogger("radarnav.run")
@@ -90,17 +97,6 @@ def mission_yaml(mission: object) -> str:
 
     data = json.loads(mission.model_dump_json())  # type: ignore[attr-defined]
     return yaml.safe_dump(data, sort_keys=False)
-
-
-def system_id(text: str) -> int:
-    """A MAVLink system id, 1..255 (argparse type)."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a MAVLink system id 1..255, got {text!r}") from None
-    if not 1 <= v <= 255:
-        raise argparse.ArgumentTypeError(f"expected a MAVLink system id 1..255, got {v}")
-    return v
 
 
 def cmd_run(args: argparse.Namespace) -> int:

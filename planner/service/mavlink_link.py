@@ -343,12 +343,15 @@ class MavlinkLink:
         signing_key: bytes | None = None,
         tlog_path: Path | None = None,
         source_type: int = mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
+        discover_from_position: bool = False,
     ) -> None:
         self.endpoint = Endpoint.parse(endpoint) if isinstance(endpoint, str) else endpoint
         self.target_system = target_system
         self.target_fixed = target_system is not None
         self.target_component = target_component
         self.source_type = source_type
+        # a payload that only needs a pose may also follow the first system sending LOCAL_POSITION_NED
+        self.discover_from_position = discover_from_position
         self.state = VehicleState()
         self.counters = LinkCounters()
         self.systems: OrderedDict[int, HeardSystem] = OrderedDict()
@@ -394,7 +397,7 @@ class MavlinkLink:
         """Bind / connect / open the endpoint; ``LinkError`` (one line, naming it) if that fails."""
         loop = asyncio.get_running_loop()
         ep = self.endpoint
-        what = f"{ep.option} {ep}"
+        what = f"{ep.option} {str(ep)!r}"
         try:
             if ep.mode == "udpin":
                 transport, _ = await loop.create_datagram_endpoint(
@@ -573,6 +576,14 @@ class MavlinkLink:
             self._heard(msg, kind)
             if self.target_system is None and kind == "HEARTBEAT":
                 self._maybe_adopt(msg, where)
+            elif (
+                self.target_system is None
+                and kind == "LOCAL_POSITION_NED"
+                and self.discover_from_position
+                and (self._mav.signing.secret_key is None or msg.get_signed())
+            ):
+                self.target_system = src
+                log.info("following system %d (LOCAL_POSITION_NED; no autopilot HEARTBEAT seen)", src)
             if src != self.target_system:
                 self._reject("other_system", f"{kind} from system {src} ignored")
                 continue
@@ -596,7 +607,7 @@ class MavlinkLink:
         sysid = msg.get_srcSystem()
         sys_ = self.systems.get(sysid)
         if sys_ is None:
-            sys_ = self.systems[sysid] = HeardSystem(sysid)
+            sys_ = self.systems[sysid] = HeardSystem(sysid, last_monotonic=time.monotonic())
             while len(self.systems) > MAX_SYSTEMS_HEARD:
                 oldest = min(self.systems.values(), key=lambda s: s.last_monotonic)
                 del self.systems[oldest.sysid]
