@@ -248,3 +248,89 @@ def test_busy_ports_and_missing_devices_are_link_errors() -> None:
                 assert "\n" not in msg
 
     run(main)
+
+
+# --- radarnav sim: the vehicle's serial and TCP options --------------------------------------------
+
+
+def test_radarnav_sim_serves_mavlink_on_a_pty_and_tcp() -> None:
+    """``radarnav sim --mavlink-serial pty --mavlink-tcp 127.0.0.1:PORT`` prints the pty path; the link
+    hears the vehicle over both; SIGTERM ends it with exit 0."""
+    import re
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    tcp = free_port(socket.SOCK_STREAM)
+    cmd = [
+        sys.executable, "-m", "planner.cli", "sim", "--mavlink-out", f"udp:127.0.0.1:{free_port()}",
+        "--mavlink-in", f"127.0.0.1:{free_port()}", "--mavlink-serial", "pty",
+        "--mavlink-tcp", f"127.0.0.1:{tcp}",
+        "--zenoh-listen", f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}",
+        "--no-faults", "--sysid", "3",
+    ]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=repo, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert proc.stdout is not None
+        line = ""
+        deadline = time.monotonic() + 30
+        while "sim: vehicle" not in line and time.monotonic() < deadline:
+            line = proc.stdout.readline()
+        m = re.search(r" tcp (\d+) serial (/dev/\S+)", line)
+        assert m is not None and int(m.group(1)) == tcp, line
+
+        async def main() -> None:
+            for ep in (f"serial:{m.group(2)}:115200", f"tcp:127.0.0.1:{tcp}"):
+                link = MavlinkLink(ep)
+                await link.open()
+                try:
+                    assert await link.wait_for(lambda s: s.heartbeat_age_s() < 2, 10), ep
+                    assert link.target_system == 3
+                finally:
+                    await link.close()
+
+        run(main)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=20) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "fragment"),
+    [
+        ("--mavlink-tcp", "127.0.0.1:x", "expected [HOST:]PORT"),
+        ("--mavlink-serial", "/dev/does-not-exist-radarnav", "serial /dev/does-not-exist-radarnav"),
+    ],
+)
+def test_radarnav_sim_bad_stream_endpoints_are_one_line(option: str, value: str, fragment: str) -> None:
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "planner.cli",
+            "sim",
+            option,
+            value,
+            "--mavlink-in",
+            f"127.0.0.1:{free_port()}",
+            "--zenoh-listen",
+            f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}",
+            "--no-faults",
+        ],  # fmt: skip
+        cwd=Path(__file__).resolve().parents[1],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2, r.stderr
+    assert fragment in r.stderr and "Traceback" not in r.stderr
+    assert option in r.stderr or "MAVLink endpoint" in r.stderr

@@ -88,6 +88,7 @@ async def run_sim(args: argparse.Namespace) -> int:
             home_ned_m=(home[0], home[1], 0.0),
             signing_key=key,
             sysid=args.sysid,
+            **_stream_fields(args),
         )
     except ValidationError as exc:
         raise ConfigError(format_validation_error(exc, "vehicle")) from None
@@ -109,7 +110,10 @@ async def run_sim(args: argparse.Namespace) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
     try:
-        await vehicle.start()
+        try:
+            await vehicle.start()
+        except OSError as exc:  # a port taken, a serial device missing: name the endpoint
+            raise ConfigError(f"cannot open the vehicle's MAVLink endpoint: {exc.strerror or exc}") from None
         await plugin.start()
         attach_to_vehicle(plugin, vehicle)
         if faults is not None:
@@ -117,7 +121,9 @@ async def run_sim(args: argparse.Namespace) -> int:
         print(
             f"sim: vehicle {vehicle_id} (sysid {args.sysid}) ready: world {world.name}, array {radar.array}, "
             f"seed {args.seed}, speedup {args.speedup}, noise {args.noise:g}, "
-            f"mavlink out {config.remote_host}:{config.remote_port} in {config.listen_port}",
+            f"mavlink out {config.remote_host}:{config.remote_port} in {config.listen_port}"
+            + (f" tcp {vehicle.link.tcp_port}" if vehicle.link.tcp_port is not None else "")
+            + (f" serial {vehicle.link.serial_path}" if vehicle.link.serial_path else ""),
             flush=True,
         )
         await stop.wait()
@@ -150,6 +156,30 @@ def _udp_endpoint(form: str, default_host: str = "127.0.0.1") -> Callable[[str],
     return check
 
 
+def _stream_endpoint(kind: str, form: str) -> Callable[[str], tuple[str, int]]:
+    """argparse type of ``--mavlink-tcp`` / ``--mavlink-serial``: one line naming the form."""
+
+    def check(text: str) -> tuple[str, int]:
+        from sim.vehicle.config import parse_serial, parse_tcp_listen
+
+        try:
+            return parse_tcp_listen(text) if kind == "tcp" else parse_serial(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {form}, got {text!r}") from None
+
+    return check
+
+
+def _stream_fields(args: argparse.Namespace) -> dict[str, object]:
+    """VehicleConfig fields of ``--mavlink-tcp`` / ``--mavlink-serial``."""
+    fields: dict[str, object] = {}
+    if getattr(args, "mavlink_tcp", None) is not None:
+        fields["tcp_listen_host"], fields["tcp_listen_port"] = args.mavlink_tcp
+    if getattr(args, "mavlink_serial", None) is not None:
+        fields["serial_device"], fields["serial_baud"] = args.mavlink_serial
+    return fields
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sim", help="simulated PX4-like vehicle with a radar plugin on Zenoh")
     p.add_argument("--world", type=Path, default=Path("missions/worlds/paper-room.yaml"))
@@ -173,6 +203,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=_udp_endpoint("udp:HOST:PORT"),
         default=None,
         help="second telemetry output (like PX4's GCS link), udp:HOST:PORT",
+    )
+    p.add_argument(
+        "--mavlink-tcp",
+        type=_stream_endpoint("tcp", "[HOST:]PORT"),
+        default=None,
+        metavar="[HOST:]PORT",
+        help="also serve MAVLink to TCP clients there (connect with --mavlink tcp:HOST:PORT)",
+    )
+    p.add_argument(
+        "--mavlink-serial",
+        type=_stream_endpoint("serial", "DEVICE[:BAUD] or pty"),
+        default=None,
+        metavar="DEVICE[:BAUD]|pty",
+        help="also speak MAVLink on a serial port; pty: create a pseudo-terminal and print its path",
     )
     p.add_argument("--sysid", type=system_id, default=1, help="MAVLink system id 1..255")
     p.add_argument("--array", choices=["4x4", "10x10"], default="10x10", help="without --mission")

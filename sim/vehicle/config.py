@@ -26,6 +26,27 @@ def parse_udp_address(text: str, default_host: str = "127.0.0.1") -> tuple[str, 
     return host, port
 
 
+def parse_tcp_listen(text: str) -> tuple[str, int]:
+    """``[tcpin:][HOST:]PORT`` (host default 0.0.0.0; port 0 = a free one) into ``(host, port)``."""
+    rest = text.strip().removeprefix("tcpin:")
+    host, _, port_text = rest.rpartition(":")
+    port = int(port_text)
+    if not 0 <= port <= 65535:
+        raise ValueError(f"TCP port out of range: {port}")
+    return host or "0.0.0.0", port
+
+
+def parse_serial(text: str, default_baud: int = 57600) -> tuple[str, int]:
+    """``[serial:]DEVICE[:BAUD]`` or ``pty`` (a new pseudo-terminal) into ``(device, baud)``."""
+    rest = text.strip().removeprefix("serial:")
+    device, sep, baud_text = rest.rpartition(":")
+    if not sep or not baud_text.isdigit():
+        device, baud_text = rest, str(default_baud)
+    if not device:
+        raise ValueError(f"expected DEVICE[:BAUD] or pty, got {text!r}")
+    return device, int(baud_text)
+
+
 class VehicleConfig(BaseModel):
     """Everything configurable about one simulated vehicle.
 

@@ -204,11 +204,20 @@ class MavlinkUdpLink(asyncio.DatagramProtocol):
         open ``serial_device`` (``"pty"``: create a pseudo-terminal; its path is ``serial_path``)."""
         if tcp_port is not None:
             loop = asyncio.get_running_loop()
-            self._server = await loop.create_server(lambda: _TcpClient(self), tcp_host or "0.0.0.0", tcp_port)
+            try:
+                self._server = await loop.create_server(
+                    lambda: _TcpClient(self), tcp_host or "0.0.0.0", tcp_port
+                )
+            except OSError as exc:
+                raise OSError(exc.errno, f"TCP {tcp_host}:{tcp_port}: {exc.strerror or exc}") from None
             self.tcp_port = int(self._server.sockets[0].getsockname()[1])
         if serial_device is not None:
             self._serial = (serial_device, serial_baud)
-            self._open_serial()
+            try:
+                self._open_serial()
+            except (OSError, ValueError) as exc:
+                reason = getattr(exc, "strerror", None) or str(exc)
+                raise OSError(getattr(exc, "errno", None), f"serial {serial_device}: {reason}") from None
 
     def _open_serial(self) -> None:
         assert self._serial is not None
