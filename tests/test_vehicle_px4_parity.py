@@ -28,7 +28,7 @@ from planner.protocol.frames import MissionFrame
 from sim.radar_plugin import RadarPlugin, attach_to_vehicle, measurement_rngs
 from sim.sensors import WorldSensors
 from sim.vehicle import Vehicle, VehicleConfig
-from sim.vehicle.flight import Flight, LandedState, MavResult, OffboardSetpoint
+from sim.vehicle.flight import Flight, LandedState, MavResult, OffboardSetpoint, SettledPose
 from sim.vehicle.noise import PositionNoise
 from sim.vehicle.vehicle import params_from_config
 from sim.world import load_world
@@ -148,7 +148,7 @@ def test_noise_zero_is_exact_and_noise_is_deterministic_per_seed() -> None:
     def trajectory(seed: int) -> list[tuple[float, ...]]:
         g, t = _hovering_in_offboard(1.0, seed)
         sp = OffboardSetpoint(north=1.0, east=0.0, down=-1.5, yaw=0.0)
-        out = []
+        out: list[tuple[float, ...]] = []
         for _ in range(200):
             t = _run(g, DT, t, sp)
             out.append((*g.pos, *g.estimate_pos, *g.estimate_vel))
@@ -163,7 +163,7 @@ def test_settle_events_fire_with_noise_on_the_nominal_state() -> None:
     """The radar plugin's push path: the vehicle still reports "settled" with noise, judged on the
     undisturbed (nominal) state, while the true and the reported poses wander around it."""
     f, t = _hovering_in_offboard(1.0)
-    poses = []
+    poses: list[SettledPose] = []
     f.settled_listeners.append(poses.append)
     sp = OffboardSetpoint(north=1.0, east=0.0, down=-1.5, yaw=0.0)
     _run(f, 8.0, t, sp)
@@ -198,7 +198,8 @@ position is first within r of a 1 m-away target."""
 
 def _first_within(f: Flight, t: float, target: tuple[float, float]) -> tuple[dict[float, float], float]:
     sp = OffboardSetpoint(north=target[0], east=target[1], down=-1.5, yaw=0.0)
-    t0, got = t, {}
+    t0 = t
+    got: dict[float, float] = {}
     while len(got) < len(HOP_MEDIANS_S) or t - t0 < 3.0:
         t = _run(f, DT, t, sp)
         e = f.estimate_pos
