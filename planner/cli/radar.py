@@ -23,6 +23,7 @@ from typing import Any
 from planner.cli.common import (
     add_zenoh_args,
     floats,
+    seed,
     system_id,
     zenoh_config_from_args,
     zenoh_mode_from_args,
@@ -191,7 +192,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_zenoh_args(r)
     r.add_argument("--vehicle-id", default="uav1")
     r.add_argument("--array", choices=["4x4", "10x10"], default="10x10")
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--seed", type=seed, default=0, help="0 <= S < 2**32")
     r.add_argument(
         "--origin-ned", type=floats, default=(0.0, 0.0), metavar="N,E", help="grid origin in local NED"
     )
