@@ -87,8 +87,9 @@ class VehiclePose:
 
     ``pose`` (and the velocity) is what the vehicle reports, its estimate: it stamps the scans and
     feeds the settle detector. ``true_pose`` is where it really is, if known (the bundled vehicle):
-    the world is measured there. ``nominal_pose``: the undisturbed pose of a settle event of the
-    bundled vehicle (exactly the lattice point it settled on), used to count steps.
+    the world is measured there. ``nominal_pose``: the bundled vehicle's undisturbed (noise-free)
+    pose, exactly the lattice point at a settle event: it counts steps and names the lattice point of the
+    proximity verdict.
     """
 
     time_s: float
@@ -386,6 +387,20 @@ class RadarPlugin:
         lat = self._ensure_lattice(g)
         return lat.snap_pose(g, self.snap_tol_m)
 
+    def proximity_free(self, p: Pose, vp: VehiclePose) -> np.ndarray:
+        """The proximity verdict of the 4 lattice moves: free only if free both from the vehicle's
+        lattice point (nearest to its nominal, undisturbed pose: the point the planner commanded, so
+        the moves it will command next) and from where the vehicle really is (``p``; it wanders around
+        that point, PX4 at stock noise up to 0.7 m). A verdict from the true pose alone clears a move
+        into a wall whose edge the wander has stepped past."""
+        g = self.frame.ned_to_grid(vp.lattice_pose)
+        nx, ny = self._ensure_lattice(g).nearest(g.x_m, g.y_m)
+        from_point = self.sensors.proximity(nx, ny, hover=False)
+        if (nx, ny) == (p.x_m, p.y_m):
+            return from_point
+        out: np.ndarray = from_point & self.sensors.proximity(p.x_m, p.y_m, hover=False)
+        return out
+
     def make_scan(self, step: int, vp: VehiclePose, on_demand: bool = False) -> ScanMessage:
         """Draw the measurements of ``step`` at ``vp`` (next sequence number). Does not publish."""
         p = self.grid_point(vp)
@@ -396,7 +411,7 @@ class RadarPlugin:
             rng_r, rng_d = measurement_rngs(self.seed, step)
         energy = self.sensors.scan(p, rng_r).energy_j
         det = self.sensors.detection(p.x_m, p.y_m, rng_d)
-        free = self.sensors.proximity(p.x_m, p.y_m, hover=False)
+        free = self.proximity_free(p, vp)
         msg = ScanMessage(
             vehicle_id=self.vehicle_id,
             seq=self._seq,
@@ -481,6 +496,7 @@ def attach_to_vehicle(plugin: RadarPlugin, vehicle: Any) -> None:
             ned(vehicle.estimated_position_ned, yaw),
             tuple(vehicle.estimated_velocity_ned),
             true_pose=ned(vehicle.position_ned, yaw),
+            nominal_pose=ned(vehicle.nominal_position_ned, yaw),
         )
 
     def on_settled(sp: Any) -> None:  # the vehicle's thread: hand off

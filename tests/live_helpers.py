@@ -34,6 +34,24 @@ def start_daemon(
     )  # fmt: skip
 
 
+#: Step rule of the exact missions: the noise-free vehicle comes to rest within this of the lattice
+#: point, inside the radar plugin's 0.10 m snap radius.
+EXACT_SETTLE_TOLERANCE_M = 0.05
+
+
+def exact_copy(mission: Path, tmp: Path) -> Path:
+    """``mission`` with the exact step rule (and its world path made absolute), written into ``tmp``."""
+    import yaml
+
+    data = yaml.safe_load(mission.read_text())
+    data.setdefault("flight", {})["settle_tolerance_m"] = EXACT_SETTLE_TOLERANCE_M
+    if data.get("world"):
+        data["world"] = str((mission.parent / data["world"]).resolve())
+    out = tmp / f"{mission.stem}-exact.yaml"
+    out.write_text(yaml.safe_dump(data, sort_keys=False))
+    return out
+
+
 def steps(out: Path) -> list[dict[str, Any]]:
     path = out / "steps.jsonl"
     if not path.exists():

@@ -20,8 +20,11 @@ from planner.mission import load_mission
 from planner.protocol.zenoh_config import client_config, open_session, scan_key
 from tests.live_helpers import (
     DEFAULT,
+    EXACT_SETTLE_TOLERANCE_M,
     ROOT,
+    SHIPPED,
     assert_live_equals_offline,
+    exact_copy,
     offline,
     radarnav,
     start_daemon,
@@ -34,7 +37,8 @@ SPEEDUP = "5"
 
 def _replay(mission: Path, out: Path, seed: int) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        radarnav("replay", str(mission), "--seed", str(seed), "--speedup", SPEEDUP, "--out", str(out)),
+        radarnav("replay", str(mission), "--seed", str(seed), "--speedup", SPEEDUP, "--noise", "0",
+                 "--out", str(out)),
         capture_output=True, text=True, timeout=240, stdin=subprocess.DEVNULL,
     )  # fmt: skip
 
@@ -77,7 +81,7 @@ def test_replay_completes_with_report_and_equals_offline(tmp_path: Path) -> None
 
 
 def test_replay_with_exploration_equals_offline(tmp_path: Path) -> None:
-    mission = ROOT / "missions" / "paper-4x4-t2-eps.yaml"
+    mission = exact_copy(ROOT / "missions" / "paper-4x4-t2-eps.yaml", tmp_path)
     out = tmp_path / "run"
     proc = _replay(mission, out, seed=7)
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -175,3 +179,39 @@ def _path_env() -> dict[str, str]:
     import sys
 
     return {**os.environ, "PATH": str(Path(sys.executable).parent) + os.pathsep + os.environ.get("PATH", "")}
+
+
+def test_exact_test_mission_is_the_shipped_default_but_for_the_step_rule() -> None:
+    shipped, exact = load_mission(SHIPPED), load_mission(DEFAULT)
+    assert exact.flight.settle_tolerance_m == EXACT_SETTLE_TOLERANCE_M
+    assert exact.world_path is not None and shipped.world_path is not None
+    assert exact.world_path.resolve() == shipped.world_path.resolve()
+    a, b = shipped.model_dump(), exact.model_dump()
+    for d in (a, b):
+        d.pop("name"), d.pop("world"), d["flight"].pop("settle_tolerance_m")
+    assert a == b
+
+
+def test_replay_at_px4_stock_noise_completes_without_stalling(tmp_path: Path) -> None:
+    """The shipped mission on the vehicle's default PX4-like noise (hover error 0.39 m mean): every
+    step completes, hops stay near PX4's 1 m hop time, no collision, the map stays good."""
+    from planner.agent import Agent
+    from sim.mapping import MapMetrics
+    from sim.world import load_world
+
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        radarnav("replay", str(SHIPPED), "--seed", "1", "--speedup", SPEEDUP, "--out", str(out)),
+        capture_output=True, text=True, timeout=240, stdin=subprocess.DEVNULL,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "completed, 13/13 steps" in proc.stdout
+    live = steps(out)
+    hops = [s["hop_s"] for s in live]
+    assert len(hops) == 13 and np.median(hops) <= 2.5 and max(hops) <= 6.0, hops  # vehicle clock
+    assert "0 collisions" in (out / "sim.log").read_text()
+    mission = load_mission(SHIPPED)
+    agent = Agent.restore(mission, 1, json.loads((out / "checkpoint.json").read_text())["agent"])
+    assert mission.world_path is not None
+    metrics = MapMetrics.of(agent.belief, load_world(mission.world_path).occupancy())
+    assert metrics.error_rate_observed <= 0.10, metrics  # noise-free runs: 0.01-0.05

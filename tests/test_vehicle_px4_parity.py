@@ -512,3 +512,38 @@ def test_position_gains_are_px4_parameters() -> None:
     """MPC_XY_P / MPC_Z_P exist with PX4's defaults (the gains of the offboard position controller)."""
     params = params_from_config(VehicleConfig())
     assert params.value("MPC_XY_P") == pytest.approx(0.95) and params.value("MPC_Z_P") == 1.0
+
+
+def test_proximity_verdict_is_for_the_commanded_lattice_point_despite_the_wander() -> None:
+    """Regression (found flying the default mission with noise, seed 1): at lattice point (8, 4.5),
+    just north of the wall's east end, the vehicle wandered to (8.3, 4.6); a verdict taken from the
+    true pose alone cleared -y, the planner commanded (8, 4.5) -> (8, 3.5), into the wall."""
+    from planner.math.moves import ACTION_NAMES
+    from planner.protocol.frames import NedPose
+    from sim.radar_plugin import VehiclePose
+
+    radar, frame, world = RadarConfig(array="10x10"), MissionFrame(0.0, 0.0, 1.5), load_world(WORLD)
+    sensors = WorldSensors(world, radar)
+    minus_y = ACTION_NAMES.index("-y")
+    assert sensors.proximity(8.3, 4.6)[minus_y]  # the trap: free from where the wander took it
+    assert not sensors.proximity(8.0, 4.5)[minus_y]
+
+    async def main() -> Any:
+        with zenoh_router() as ep, zenoh_client(ep) as session:
+            plugin = RadarPlugin(
+                session, vehicle_id="w", world=world, radar=radar, seed=1, frame=frame, start_xy=(1.0, 4.5)
+            )
+            async with plugin:
+                vp = VehiclePose(
+                    10.0,
+                    NedPose(8.25, 4.62, -1.5, 0.0),
+                    (0.0, 0.0, 0.0),
+                    true_pose=NedPose(8.3, 4.6, -1.5, 0.0),
+                    nominal_pose=NedPose(8.0, 4.5, -1.5, 0.0),
+                )
+                return plugin.make_scan(5, vp)
+
+    msg = asyncio.run(main())
+    assert msg.proximity_free[minus_y] is False
+    both = sensors.proximity(8.0, 4.5) & sensors.proximity(8.3, 4.6)
+    assert msg.proximity_free == tuple(bool(v) for v in both)
