@@ -35,7 +35,7 @@ from hypothesis import strategies as st
 
 from planner.agent import Agent
 from planner.math.grid import Grid
-from planner.math.moves import ACTIONS, move_admissible
+from planner.math.moves import ACTIONS, admissible_mask, move_admissible
 from planner.math.occupancy import MAX_ENERGY_J, OccupancyGrid, Scan, ScanError
 from planner.math.radar import Pose, RadarConfig
 from planner.mission import Mission, load_mission, mission_from_data
@@ -351,7 +351,9 @@ def worlds_and_missions(draw: st.DrawFn) -> tuple[Mission, World, int]:
         (x0, y0), (x1, y1) = _cell_centre(grid, draw), _cell_centre(grid, draw)
         boxes.append({"x_m": sorted([x0, x1]), "y_m": sorted([y0, y1])})
     world = World.model_validate({"name": "random", "area": area, "objects": boxes})
-    free = np.argwhere(~world.occupancy())
+    occ = world.occupancy()
+    # a start with no admissible first move is an input error (sim.world.check_world), not an episode
+    free = [ij for ij in np.argwhere(~occ) if admissible_mask(grid, occ, *grid.centre_m(*map(int, ij))).any()]
     assume(len(free) > 0)
     i, j = free[draw(st.integers(0, len(free) - 1))]
     data["start_m"] = list(grid.centre_m(int(i), int(j)))
