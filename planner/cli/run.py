@@ -32,9 +32,24 @@ async def run_daemon(args: argparse.Namespace) -> int:
     from planner.service.radar_link import RadarLink
     from planner.service.signing import KeyFileError, load_signing_key
 
+    # SIGINT/SIGTERM from the first moment: before the daemon exists they are remembered and handed
+    # to it, so a stop while starting up ends as "interrupted", exit 0, like one in any later phase.
+    loop = asyncio.get_running_loop()
+    daemon: MissionDaemon | None = None
+    stop_requested = False
+
+    def on_signal() -> None:
+        nonlocal stop_requested
+        stop_requested = True
+        if daemon is not None:
+            daemon.request_stop()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, on_signal)
+
     # Everything is validated and every endpoint opened before anything is written into --out.
     mission = load_mission(args.mission)
-    world_file = getattr(args, "world", None) or mission.world
+    world_file = getattr(args, "world", None) or mission.world_path
     if world_file is not None:  # the start-point check of simulate/replay (no world: the first scan decides)
         from sim.world import check_world, load_world
 
@@ -73,9 +88,8 @@ async def run_daemon(args: argparse.Namespace) -> int:
         raise
     try:
         await radar.start()
-        loop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.add_signal_handler(sig, daemon.request_stop)
+        if stop_requested:
+            daemon.request_stop()
         result = await daemon.run()
         summary = write_report(out, mission, args.seed, daemon.agent, result)
     finally:

@@ -187,6 +187,9 @@ class MissionDaemon:
             "mavlink_bad_frames": c.bad_frames,
             "mavlink_other_system": c.other_system,
             "mavlink_unsigned_rejected": c.unsigned_rejected,
+            "mavlink_unknown_frames": c.unknown_frames,
+            "mavlink_dropped_out": c.dropped_out,
+            "mavlink_reconnects": c.reconnects,
             "scans_rejected": dict(self.radar.rejected),
             "setpoints_sent": self.streamer.sent,
         }
@@ -235,7 +238,7 @@ class MissionDaemon:
                 await self._arm()
             self._enter_phase("taking off")
             if not await self.link.takeoff(self.mission.altitude_m, timeout_s=self.flight.step_timeout_s):
-                raise MissionAborted("takeoff did not reach the mission altitude")
+                raise MissionAborted(f"takeoff failed: {self.link.last_failure or 'altitude not reached'}")
         self._reboots = self.link.state.reboots
         self.streamer.set(self._guard(self.agent.position_m))
         self.streamer.start()
@@ -352,6 +355,11 @@ class MissionDaemon:
                 rec = self.agent.observe_initial(self._grid_scan(msg), msg.detector.statistic)
                 self._append_step(rec.as_dict())
             self._checkpoint()
+            if self.agent.step == 0 and not self.agent.first_move_mask(self.proximity).any():
+                raise MissionAborted(  # what simulate refuses before it starts: here the first scan tells
+                    f"start_m = {list(self.mission.start_m)}: no admissible first move (proximity "
+                    f"verdict {self.proximity.tolist()}, geofence, believed-occupied cells)"
+                )
         loop = asyncio.get_running_loop()
         while not self.agent.done:
             self.phase = "flying"
