@@ -283,6 +283,11 @@ class MissionDaemon:
             if st.reboots == self._reboots:
                 self._offboard_wanted = False
                 await self.streamer.stop()
+                if time.monotonic() - st.gap_end_monotonic < FAILSAFE_WINDOW_S:
+                    raise MissionAborted(
+                        f"vehicle disarmed after a {st.gap_s:.1f} s link loss (PX4's offboard-loss "
+                        "failsafe without RC lands it): restart the daemon to resume"
+                    )
                 raise MissionAborted("vehicle disarmed by someone else mid-mission: not commanding any more")
         if st.reboots != self._reboots:
             self._offboard_wanted = False
