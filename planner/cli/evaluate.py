@@ -33,7 +33,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     missions = [str(m) for m in args.missions]
     check_jobs(missions, policies)
     jobs = jobs_for(missions, policies, range(args.seed0, args.seed0 + args.seeds))
-    workers = args.jobs or os.cpu_count() or 1
+    workers = min(args.jobs or os.cpu_count() or 1, len(jobs))  # never more processes than episodes
     t0 = time.perf_counter()
     with tqdm(total=len(jobs), desc="episodes", unit="ep", disable=args.quiet) as bar:
         rows = run_jobs(jobs, workers, bar.update)
@@ -71,7 +71,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--seeds", type=positive_int, default=50, help="number of seeds per mission x policy")
     p.add_argument("--seed0", type=seed, default=0, help="first seed (0 <= S < 2**32)")
-    p.add_argument("--jobs", type=positive_int, default=None, help="worker processes (default: all cores)")
+    p.add_argument(
+        "--jobs",
+        type=positive_int,
+        default=None,
+        help="worker processes (default: all cores; at most one per episode)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--out", type=out_dir, required=True, help="output directory (created)")
     p.set_defaults(func=cmd_evaluate)
