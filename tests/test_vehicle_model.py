@@ -79,7 +79,8 @@ def test_parse_udp_address() -> None:
 def test_int_params_are_bytewise_like_px4() -> None:
     params = params_from_config(VehicleConfig())
     param = params.get("COM_OBL_RC_ACT")
-    assert param.ptype == MAV_PARAM_TYPE_INT32 and param.value == 5
+    assert param.ptype == MAV_PARAM_TYPE_INT32 and param.value == 0  # PX4's default: Position
+    assert params.set("COM_OBL_RC_ACT", 5)
     raw = encode_value(param)
     assert decode_value(raw, MAV_PARAM_TYPE_INT32) == 5.0
     assert decode_value(4.0, MAV_PARAM_TYPE_INT32) == 4.0  # C-cast encoding accepted too
@@ -167,7 +168,7 @@ def test_takeoff_loiter_offboard_loss_land_disarm() -> None:
     assert f.disarm() == MavResult.TEMPORARILY_REJECTED  # not landed
     t = _run(f, 8.0, t)
     assert not f.armed and not f.in_air and f.landed_state == LandedState.ON_GROUND
-    assert f.pos == (1.0, 0.0, 0.0)
+    assert f.pos == (1.0, 0.0, 0.0) and f.mode_name == "OFFBOARD"  # disarmed: the user's mode again
 
 
 def test_collision_stops_before_blocked_region_once() -> None:

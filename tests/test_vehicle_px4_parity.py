@@ -273,7 +273,7 @@ def test_offboard_rule_is_com_of_loss_t_only() -> None:
     last = t
     while f.mode_name == "OFFBOARD":
         t = _run(f, DT, t)
-    assert 1.0 <= t - last <= 1.0 + 2 * DT and f.mode_name == "AUTO.LOITER"  # COM_OBL_RC_ACT = Hold
+    assert 1.0 <= t - last <= 1.0 + 2 * DT and f.mode_name == "POSCTL"  # COM_OBL_RC_ACT default 0
 
 
 # ---------------------------------------------------------------------------------- real MAVLink
@@ -350,7 +350,8 @@ def _takeoff(conn: MavClient, runner: VehicleRunner, alt_m: float) -> None:
 @pytest.mark.timeout(60)
 def test_offboard_entry_and_loss_over_mavlink() -> None:
     """Wall-clock rules at speedup 10: one setpoint then DO_SET_MODE at once is ACCEPTED; a 1.5 Hz
-    stream keeps OFFBOARD (4 s); no setpoint for COM_OF_LOSS_T -> failsafe (Hold) within 1.0-1.3 s."""
+    stream keeps OFFBOARD (4 s); no setpoint for COM_OF_LOSS_T -> failsafe (Position, PX4's default
+    COM_OBL_RC_ACT) within 1.0-1.3 s."""
     port = free_udp_port()
     with VehicleRunner(_config(port)) as runner, client(port) as conn:
         _takeoff(conn, runner, 1.5)
@@ -368,7 +369,7 @@ def test_offboard_entry_and_loss_over_mavlink() -> None:
         time.sleep(0.1)  # the last setpoint has arrived
         last = runner.v.flight.offboard.last_time
         wait_for(lambda: runner.v.mode_name != "OFFBOARD", 5, "offboard loss failsafe")
-        assert 1.0 <= (runner.v.now() - last) / SPEEDUP <= 1.3 and runner.v.mode_name == "AUTO.LOITER"
+        assert 1.0 <= (runner.v.now() - last) / SPEEDUP <= 1.3 and runner.v.mode_name == "POSCTL"
         assert conn.recv("STATUSTEXT", 5, lambda m: "Failsafe" in m.text) is not None
 
 

@@ -8,7 +8,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from planner.protocol import px4_modes
-from sim.vehicle.params import OBL_HOLD
+from sim.vehicle.params import OBL_POSITION
 
 
 def parse_udp_address(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
@@ -96,7 +96,12 @@ class VehicleConfig(BaseModel):
     takeoff_alt_m: float = Field(2.5, ge=0.0, description="MIS_TAKEOFF_ALT")
     acceptance_radius_m: float = Field(0.2, gt=0.0, description="NAV_ACC_RAD (PX4 default 10)")
     offboard_loss_timeout_s: float = Field(1.0, ge=0.0, description="COM_OF_LOSS_T")
-    offboard_loss_action: int = Field(OBL_HOLD, ge=0, le=7, description="COM_OBL_RC_ACT (5 = Hold)")
+    offboard_loss_action: int = Field(
+        OBL_POSITION,
+        ge=0,
+        le=7,
+        description="COM_OBL_RC_ACT (PX4's default 0 = Position: without RC it sinks and lands; 5 = Hold)",
+    )
     disarm_land_s: float = Field(2.0, description="COM_DISARM_LAND (<0 disables)")
     disarm_preflight_s: float = Field(10.0, description="COM_DISARM_PRFLT (<0 disables)")
     rtl_return_alt_m: float = Field(5.0, ge=0.0, description="RTL_RETURN_ALT (PX4 default 60)")

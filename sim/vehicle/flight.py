@@ -56,6 +56,9 @@ HOLD_MODES = frozenset(
     {"AUTO.LOITER", "POSCTL", "ALTCTL", "MANUAL", "STABILIZED", "ACRO", "AUTO.READY", "AUTO.FOLLOW_TARGET"}
 )
 
+MANUAL_MODES = frozenset({"POSCTL", "ALTCTL", "STABILIZED", "MANUAL", "ACRO"})
+"""Stick-controlled modes: without an RC (no stick input) PX4 v1.16 sinks in them (see ``_guidance``)."""
+
 OBL_ACTION_MODE = {
     OBL_POSITION: "POSCTL",
     OBL_ALTITUDE: "ALTCTL",
@@ -153,6 +156,15 @@ class Guidance:
     """Offboard position setpoint: PX4's position controller acts on it directly (no smoothing)."""
 
 
+@dataclass(frozen=True)
+class OffboardFailsafe:
+    """An active offboard-loss failsafe: COM_OBL_RC_ACT at the time, the mode it switched to, when."""
+
+    action: int
+    mode: str
+    since_s: float
+
+
 @dataclass
 class _Offboard:
     setpoint: OffboardSetpoint | None = None
@@ -212,6 +224,8 @@ class Flight:
         self.boot_mode = px4_modes.mode_by_name(boot_mode)
         self.refuse_arm = False
         self.refuse_offboard = False
+        self.rc_connected = False
+        """No RC by default (as in SITL); a pilot takeover (:meth:`set_mode_external`) connects one."""
         self.collisions = 0
         self.settle_seq = 0
         self.settled_listeners: list[Callable[[SettledPose], None]] = []
@@ -241,6 +255,7 @@ class Flight:
         self.landed_timer_s = 0.0
         self.mode: Px4Mode = self.boot_mode
         self.offboard = _Offboard()
+        self.failsafe: OffboardFailsafe | None = None
         self.settled = False
         self._hold = self.pos
         self._hold_yaw = self.yaw
@@ -306,9 +321,12 @@ class Flight:
 
     # ------------------------------------------------------------------ modes
 
-    def _enter(self, mode: Px4Mode | str, reason: str) -> None:
-        """Switch to ``mode`` (no checks) and set up its targets."""
+    def _enter(self, mode: Px4Mode | str, reason: str, failsafe: bool = False) -> None:
+        """Switch to ``mode`` (no checks) and set up its targets. Any switch but the failsafe's own is
+        a change of the user's mode, which ends an active failsafe (PX4: user takeover)."""
         new = mode if isinstance(mode, Px4Mode) else px4_modes.mode_by_name(mode)
+        if not failsafe:
+            self._drop_failsafe(reason)
         if new.name == self.mode.name:
             return
         log.info("mode %s -> %s (%s)", self.mode.name, new.name, reason)
@@ -354,6 +372,7 @@ class Flight:
     def set_mode(self, mode: Px4Mode, now: float) -> MavResult:
         """Handle a mode-change request (DO_SET_MODE); returns the MAV_RESULT."""
         if mode.name == self.mode.name:
+            self._drop_failsafe("commanded")  # the user now wants the failsafe's mode: it stays
             return MavResult.ACCEPTED
         if mode.name == "OFFBOARD":
             return self._request_offboard(now)
@@ -378,8 +397,10 @@ class Flight:
         return MavResult.ACCEPTED
 
     def set_mode_external(self, name: str) -> None:
-        """Mode change by a pilot / RC (no checks, no ACK)."""
+        """Mode change by a pilot on RC (no checks, no ACK); from then on an RC is connected, so the
+        stick-controlled modes hold position."""
         mode = px4_modes.mode_by_name(name)
+        self.rc_connected = True
         if mode.name == "AUTO.TAKEOFF":
             self.takeoff(None)
         else:
@@ -427,6 +448,10 @@ class Flight:
         self.notify(SEVERITY_INFO, f"Disarmed by {reason}"[:50])
         if self.in_air:
             self._fall_to_ground()
+        if self.failsafe is not None:
+            # PX4 (failsafe ``framework.cpp``): disarmed, no action is selected, the user's mode
+            # (OFFBOARD) is shown again
+            self._enter("OFFBOARD", "disarmed: failsafe cleared")
         self._changed()
         return MavResult.ACCEPTED
 
@@ -452,6 +477,7 @@ class Flight:
         if altitude_m is None or not math.isfinite(altitude_m):
             altitude_m = current_m + self.params.value("MIS_TAKEOFF_ALT")
             self.notify(SEVERITY_INFO, f"Using default takeoff altitude: {altitude_m - current_m:.1f} m")
+        self._drop_failsafe("takeoff")
         if altitude_m < current_m:
             log.info("takeoff to %.2f m below the current %.2f m: not descending", altitude_m, current_m)
             self.notify(SEVERITY_CRITICAL, "Already higher than takeoff altitude")
@@ -533,19 +559,47 @@ class Flight:
         self._update_settled(target, guidance.yaw, now)
 
     def _check_offboard_loss(self, now: float) -> None:
-        if self.mode.name != "OFFBOARD" or not self.armed:
+        """PX4's offboard-loss failsafe (``failsafe.cpp`` ``checkModeFallback``, ``framework.cpp``).
+
+        The action is a *mode fallback* whose clear condition is PX4's default, WhenConditionClears:
+        while armed, a fresh setpoint (the signal is back) ends it and the vehicle returns to OFFBOARD
+        by itself, for every COM_OBL_RC_ACT that keeps it armed (Position, Altitude, Stabilized, RTL,
+        Land, Hold) — unless the user changed the mode meanwhile (``_enter``). Disarm (7) keeps
+        OFFBOARD as the mode and disarms; Terminate (6) never clears.
+        """
+        if not self.armed:
             return  # PX4 runs no failsafe action while disarmed
+        fs = self.failsafe
+        if fs is not None:
+            if self.offboard_signal_ok(now):
+                self._drop_failsafe("offboard signal regained")
+                self._enter("OFFBOARD", "offboard signal regained: failsafe cleared")
+            return
+        if self.mode.name != "OFFBOARD":
+            return
         if now - self.offboard.last_time <= self.params.value("COM_OF_LOSS_T") * self.link_time_scale:
             return
         action = self.params.int_value("COM_OBL_RC_ACT")
-        if action in (OBL_TERMINATE, OBL_DISARM):
+        if action == OBL_DISARM:
+            log.warning("offboard lost: failsafe action Disarm")
+            self.notify(SEVERITY_CRITICAL, "Failsafe: offboard lost, disarming")
+            self.disarm(force=True, reason="offboard loss failsafe")
+            return
+        if action == OBL_TERMINATE:
             self.notify(SEVERITY_CRITICAL, "Failsafe: offboard lost, disarming")
             self._enter("AUTO.LOITER", "offboard loss")
             self.disarm(force=True, reason="offboard loss failsafe")
             return
-        target = OBL_ACTION_MODE.get(action, "AUTO.LOITER")
+        target = OBL_ACTION_MODE.get(action, "POSCTL")
+        self.failsafe = OffboardFailsafe(action, target, now)
+        log.warning("offboard lost: failsafe %s (COM_OBL_RC_ACT %d)", target, action)
         self.notify(SEVERITY_CRITICAL, f"Failsafe: offboard lost, activating {target}")
-        self._enter(target, "offboard loss")
+        self._enter(target, "offboard loss failsafe", failsafe=True)
+
+    def _drop_failsafe(self, reason: str) -> None:
+        if self.failsafe is not None:
+            log.info("failsafe %s ended (%s)", self.failsafe.mode, reason)
+            self.failsafe = None
 
     def _guidance(self) -> Guidance:
         p = self.params
@@ -560,6 +614,11 @@ class Flight:
             g.h_pos, g.v_vel = self._hold[:2], p.value("MPC_LAND_SPEED")
         elif name == "AUTO.RTL":
             self._rtl_guidance(g)
+        elif name in MANUAL_MODES and not self.rc_connected:
+            # No stick input (no RC, as in SITL): PX4 v1.16 keeps the mode (HEARTBEAT POSCTL) and sinks
+            # to the ground, holding its horizontal position; descent at MPC_LAND_SPEED (observed on a
+            # PX4 v1.16 SIH SITL; the speed is this model's choice, PX4's source does not settle it)
+            g.h_pos, g.v_vel = self._hold[:2], p.value("MPC_LAND_SPEED")
         else:
             g.h_pos, g.v_pos = self._hold[:2], self._hold[2]
         return g

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 MAV_PARAM_TYPE_INT32 = 6
 MAV_PARAM_TYPE_REAL32 = 9
 
-# COM_OBL_RC_ACT values (PX4 commander_params.c).
+# COM_OBL_RC_ACT values (PX4 commander_params.c; PX4's default and this vehicle's: 0 = Position).
 OBL_POSITION = 0
 OBL_ALTITUDE = 1
 OBL_STABILIZED = 2
