@@ -32,7 +32,7 @@ import numpy as np
 from planner.math.detector import LinkBudget
 from planner.math.grid import Grid
 from planner.math.moves import ACTION_NAMES, STEP_M, action_set
-from planner.math.occupancy import OccupancyGrid, Scan, ScanError
+from planner.math.occupancy import SCAN_POSE_MARGIN_M, OccupancyGrid, Scan, ScanError
 from planner.math.radar import RadarConfig
 from planner.mission import Mission
 from planner.policy.base import Policy, PolicyInput, destination
@@ -48,8 +48,9 @@ STREAM_POLICY = 4
 CHECKPOINT_VERSION = 1
 #: A scan whose pose is farther than this from the agent's lattice point is rejected: it was not taken
 #: there. Above the daemon's step rule (``flight.settle_tolerance_m`` <= 0.8 m), because the vehicle
-#: keeps wandering while the scan is taken (PX4 at stock noise: hover error p95 0.70 m).
-SCAN_POSE_TOL_M = 0.9
+#: keeps wandering while the scan is taken (PX4 at stock noise: hover error p95 0.70 m); the same
+#: margin the estimator allows outside the geofence.
+SCAN_POSE_TOL_M = SCAN_POSE_MARGIN_M
 
 
 def epsilon(step: int, steps: int) -> float:

@@ -93,7 +93,7 @@ def test_bad_scan_raises_and_leaves_belief_unchanged(kind: str) -> None:
     assert np.array_equal(og.logodds, before) and np.array_equal(og.observed, observed)
 
 
-@pytest.mark.parametrize("pose", [Pose(11.0, 5.0), Pose(5.0, -0.5), Pose(float("nan"), 1.0)])
+@pytest.mark.parametrize("pose", [Pose(11.0, 5.0), Pose(5.0, -0.91), Pose(float("nan"), 1.0)])
 def test_pose_outside_area_raises(pose: Pose) -> None:
     radar, grid = RadarConfig(array="4x4"), Grid()
     og = OccupancyGrid(grid, radar)
@@ -112,3 +112,13 @@ def test_occlusion_option_skips_cells_behind_believed_objects() -> None:
     og.update(Scan(np.full((20, 30), radar.noise_energy_j), Pose(5.0, 5.0)))
     assert og.logodds[behind] == 0.0
     assert og.logodds[grid.index(4.0, 5.0)] != 0.0
+
+
+def test_pose_just_outside_the_geofence_is_a_valid_scan() -> None:
+    """A vehicle hovering on a lattice point of the fence wanders outside it (PX4 at stock noise:
+    0.70 m p95); its scan is used (regression: replay at stock noise, scan at x = 10.37 m)."""
+    radar, grid = RadarConfig(array="4x4"), Grid()
+    og = OccupancyGrid(grid, radar)
+    energy = np.full((8, 30), radar.noise_energy_j)
+    og.update(Scan(energy, Pose(10.37, 5.12)))
+    assert og.observed.any()

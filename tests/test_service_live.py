@@ -81,7 +81,11 @@ def test_replay_completes_with_report_and_equals_offline(tmp_path: Path) -> None
 
 
 def test_replay_with_exploration_equals_offline(tmp_path: Path) -> None:
+    """Also above the guard's default 3 m ceiling: the daemon guards with the mission's ceiling."""
     mission = exact_copy(ROOT / "missions" / "paper-4x4-t2-eps.yaml", tmp_path)
+    data = yaml.safe_load(mission.read_text())
+    data["altitude_m"], data["flight"]["ceiling_m"] = 3.5, 4.0
+    mission.write_text(yaml.safe_dump(data, sort_keys=False))
     out = tmp_path / "run"
     proc = _replay(mission, out, seed=7)
     assert proc.returncode == 0, proc.stdout + proc.stderr

@@ -28,6 +28,11 @@ class ScanError(ValueError):
     """A scan that cannot be used for an update; the belief is left unchanged."""
 
 
+#: A scan may be taken this far outside the geofence: the vehicle wanders around a lattice point on
+#: the fence (PX4 at stock sensor noise: 0.70 m p95). The footprint (eq. A.5) is defined for any pose.
+SCAN_POSE_MARGIN_M = 0.9
+
+
 @dataclass(frozen=True)
 class Scan:
     """One radar scan: energies ``e[b, s]`` in joules and the pose it was taken at (grid frame)."""
@@ -58,9 +63,9 @@ def validate_scan(scan: Scan, radar: RadarConfig, grid: Grid) -> np.ndarray:
     p = scan.pose
     if not (math.isfinite(p.x_m) and math.isfinite(p.y_m) and math.isfinite(p.yaw_rad)):
         raise ScanError(f"scan pose {p} is not finite")
-    if not grid.contains(p.x_m, p.y_m):
+    if not grid.contains(p.x_m, p.y_m, tol_m=SCAN_POSE_MARGIN_M):
         raise ScanError(
-            f"scan pose ({p.x_m}, {p.y_m}) m is outside the area "
+            f"scan pose ({p.x_m}, {p.y_m}) m is more than {SCAN_POSE_MARGIN_M} m outside the area "
             f"[{grid.x_min_m}, {grid.x_max_m}] x [{grid.y_min_m}, {grid.y_max_m}] m"
         )
     return e

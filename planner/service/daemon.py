@@ -203,6 +203,7 @@ class MissionDaemon:
             to_m,
             self.mission.altitude_m,
             proximity,
+            max_altitude_m=self.flight.ceiling_m,
         )
 
     async def _connect(self) -> None:
