@@ -71,15 +71,19 @@ def test_start_pose_clock_and_fault_switches() -> None:
         assert ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED and v.armed and v.in_air
         assert conn.recv("STATUSTEXT", 5, lambda m: "Disarming denied" in m.text) is not None
 
-        # silence while in OFFBOARD: the vehicle hears no setpoints, fails over to Hold
+        # silence while in OFFBOARD: the vehicle hears no setpoints, fails over to Position (PX4's
+        # default COM_OBL_RC_ACT); the stream heard again, it returns to OFFBOARD by itself
         streamer = SetpointStreamer(conn)
         streamer.set(v.position_ned[0], v.position_ned[1], -1.5)
         enter_offboard(conn, runner, streamer)
         try:
             runner.call(lambda: v.silence(True))
-            wait_for(lambda: v.mode_name == "AUTO.LOITER", 5, "offboard loss while silenced")
+            wait_for(lambda: v.mode_name == "POSCTL", 5, "offboard loss while silenced")
+            assert v.armed and v.in_air
             runner.call(lambda: v.silence(False))
-            conn.wait_heartbeat_mode("LOITER")
+            wait_for(lambda: v.mode_name == "OFFBOARD", 5, "return to OFFBOARD once the stream is heard")
+            assert v.armed and v.in_air
+            conn.wait_heartbeat_mode("OFFBOARD")
         finally:
             streamer.stop()
 
