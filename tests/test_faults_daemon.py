@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -108,18 +109,60 @@ def assert_inside_geofence(out: Path, margin_m: float = 0.35) -> None:
     assert pts.size and pts.min() >= -margin_m and pts.max() <= 10.0 + margin_m
 
 
-@pytest.mark.parametrize("seconds", [2, 5, 30])
-def test_mavlink_silence_holds_then_resumes(tmp_path: Path, seconds: int) -> None:
+def test_mavlink_silence_short_the_vehicle_returns_to_offboard_and_the_mission_completes(
+    tmp_path: Path,
+) -> None:
+    """2 s of silence at speedup 1 (the failsafe's descent runs in sim time, the silence and
+    COM_OF_LOSS_T in wall time: only at speedup 1 is this a 2 s silence of a real PX4): ~1 s after
+    the last setpoint the vehicle falls back to Position and, without RC, sinks for ~1 s; the stream
+    heard again, it returns to OFFBOARD by itself (as observed on a PX4 v1.16 SIH SITL), climbs back
+    and the mission completes equal to the offline run."""
+    with rig(tmp_path, speedup=1.0) as r:
+        d = r.daemon()
+        r.wait_steps(3, d)
+        r.fault(kind="silence", seconds=2)
+        assert r.finish(d, 240) == 0, r.log()
+        log = r.log()
+    r.assert_complete_and_offline()
+    assert_inside_geofence(r.out)
+    sim_log = (tmp_path / "sim.log").read_text()
+    assert "offboard lost: failsafe POSCTL" in sim_log, sim_log
+    assert "POSCTL -> OFFBOARD (offboard signal regained: failsafe cleared)" in sim_log, sim_log
+    assert "landed at" not in sim_log.split("offboard lost")[1], sim_log  # it never touched down
+    assert "heartbeat lost" not in log and "mission aborted" not in log
+
+
+@pytest.mark.parametrize("seconds", [5, 30])
+def test_mavlink_silence_long_lands_the_vehicle_and_a_restart_resumes(tmp_path: Path, seconds: int) -> None:
+    """A long silence: PX4's offboard-loss failsafe without RC (Position) sinks the vehicle to the
+    ground and auto-disarms it COM_DISARM_LAND after touchdown. The daemon, hearing it again disarmed,
+    stops (exit 3, summary aborted, checkpoint at the last observed step); a restart re-arms, takes
+    off and resumes from the checkpoint; the mission completes equal to the offline run."""
     with rig(tmp_path) as r:
         d = r.daemon()
         r.wait_steps(3, d)
         r.fault(kind="silence", seconds=seconds)
-        assert r.finish(d, 120 + seconds) == 0, r.log()
+        assert r.finish(d, 60 + seconds) == EXIT_ABORTED, r.log()
         log = r.log()
+        gap = re.search(r"mission aborted: vehicle disarmed after a (\d+\.\d) s link loss", log)
+        assert gap is not None and seconds <= float(gap.group(1)) <= seconds + 1.0, log
+        assert "heartbeat lost" in log  # both are longer than the daemon's 3 s
+        status = r.fault(kind="status")
+        # landed and disarmed where it was (OFFBOARD/disarmed), then put in Hold by the daemon's stop
+        assert not status["armed"] and not status["in_air"] and status["mode"] == "AUTO.LOITER", status
+        summary = json.loads((r.out / "summary.json").read_text())
+        assert summary["status"] == "aborted"
+        kept = steps(r.out)
+        assert 3 <= len(kept) < 13
+        assert json.loads((r.out / "checkpoint.json").read_text())["agent"]["step"] == len(kept)
+        assert r.finish(r.daemon()) == 0, r.log()
+        assert "resumed from checkpoint" in r.log()
     r.assert_complete_and_offline()
     assert_inside_geofence(r.out)
-    assert "re-engaging OFFBOARD" in log  # the vehicle fell back to Hold after COM_OF_LOSS_T
-    assert ("heartbeat lost" in log) == (seconds > 3)
+    sim_log = (tmp_path / "sim.log").read_text()
+    after = sim_log.split("offboard lost: failsafe POSCTL", 1)[1]
+    assert "landed at" in after and "auto disarm after landing" in after, sim_log
+    assert after.index("landed at") < after.index("auto disarm after landing")
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
