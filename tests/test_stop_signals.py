@@ -16,43 +16,25 @@ import signal
 import subprocess
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import pytest
-import zenoh
 
-from planner.cli.replay import SimHandle, bundled_sim, free_udp_port
-from planner.protocol.zenoh_config import client_config, open_session
-from sim.faults import inject_fault
-from tests.live_helpers import DEFAULT, ROOT, start_daemon, steps
+from planner.cli.replay import free_udp_port
+from tests.live_helpers import DEFAULT, start_daemon, steps
+from tests.test_faults_daemon import Rig
+from tests.test_faults_daemon import rig as fault_rig
 
 pytestmark = pytest.mark.timeout(120)
 
-WORLD = ROOT / "missions" / "worlds" / "paper-room.yaml"
-VID = "uav1"
 #: From the signal to the daemon's "stop requested" log line (the safe-state command is ACKed by then).
 STOP_LATENCY_MAX_S = 1.0
 #: From the signal to process exit: the stop, plus the report (figures) and closing the sessions.
 EXIT_LATENCY_MAX_S = 5.0
 
 
-@dataclass
-class Rig:
-    sim: SimHandle
-    session: zenoh.Session
-    out: Path
-
-    @property
-    def log_path(self) -> Path:
-        return self.out.parent / f"{self.out.name}.daemon.log"
-
-    def log(self) -> str:
-        return self.log_path.read_text() if self.log_path.exists() else ""
-
-    def fault(self, **params: Any) -> dict[str, Any]:
-        return inject_fault(self.session, VID, **params)
+class StopRig(Rig):
+    """The fault-test rig, plus waiting for log lines and the stop-signal checks."""
 
     def wait_log(self, text: str, proc: subprocess.Popen[bytes], timeout_s: float = 60) -> None:
         self.wait(lambda: text in self.log(), proc, timeout_s, f"log line {text!r}")
@@ -72,11 +54,7 @@ class Rig:
         proc.send_signal(sig)
         self.wait(lambda: "stop requested while" in self.log(), proc, 10, "stop log line")
         stop_latency_s = time.monotonic() - t0
-        try:
-            code = proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            raise AssertionError(f"daemon did not exit after {sig.name}\n{self.log()}") from None
+        code = self.finish(proc, 30)
         exit_latency_s = time.monotonic() - t0
         log = self.log()
         assert code == 0, log
@@ -89,14 +67,9 @@ class Rig:
 
 
 @contextlib.contextmanager
-def rig(tmp_path: Path, speedup: float = 5.0) -> Iterator[Rig]:
-    out = tmp_path / "run"
-    with bundled_sim(DEFAULT, WORLD, 0, speedup, tmp_path / "sim.log", noise=0.0) as sim:
-        session = open_session(client_config(sim.zenoh))
-        try:
-            yield Rig(sim, session, out)
-        finally:
-            session.close()
+def rig(tmp_path: Path, speedup: float = 5.0) -> Iterator[StopRig]:
+    with fault_rig(tmp_path, speedup=speedup) as r:
+        yield StopRig(r.sim, r.session, r.out)
 
 
 def test_stop_while_connecting(tmp_path: Path) -> None:
@@ -144,7 +117,7 @@ def test_stop_while_entering_offboard(tmp_path: Path) -> None:
 def test_stop_while_flying_holds(tmp_path: Path) -> None:
     with rig(tmp_path, speedup=1.0) as r:  # steps of ~1.5 s: the signal lands in a hop
         d = start_daemon(DEFAULT, r.sim.mavlink, r.sim.zenoh, r.out, 0)
-        r.wait(lambda: len(steps(r.out)) >= 1, d, 60, "step 1")
+        r.wait_steps(1, d, 60)
         time.sleep(0.3)
         r.stop(d, signal.SIGINT, "flying")
         time.sleep(1.2)
@@ -154,7 +127,7 @@ def test_stop_while_flying_holds(tmp_path: Path) -> None:
 def test_stop_while_scanning_holds(tmp_path: Path) -> None:
     with rig(tmp_path) as r:
         d = start_daemon(DEFAULT, r.sim.mavlink, r.sim.zenoh, r.out, 0)
-        r.wait(lambda: len(steps(r.out)) >= 2, d, 60, "step 2")
+        r.wait_steps(2, d, 60)
         r.fault(kind="radar_stall", seconds=20)
         n = len(steps(r.out))
         time.sleep(2.0)  # the next hop (0.3 s of wall time at speedup 5) is over: waiting for the scan

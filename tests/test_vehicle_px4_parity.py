@@ -191,6 +191,23 @@ def test_wander_never_enters_a_blocked_point() -> None:
     assert f.collisions == 0 and closest > 0.2  # it did get close: the wall constrained the wander
 
 
+def test_wander_beside_a_corner_never_traps_the_vehicle() -> None:
+    """Regression (default mission at PX4 noise): the wander left the true vehicle beside an object's
+    corner; every step of the straight way to the next lattice point clipped the corner, the vehicle
+    stopped there for good and the daemon timed out. Now it rejoins its (free) nominal path."""
+
+    def blocked(n: float, e: float) -> bool:  # an object whose corner is at (0.3, 0.3)
+        return n >= 0.3 and e >= 0.3
+
+    f, t = _hovering_in_offboard(1.0, is_blocked=blocked)
+    f.pos, f.vel = (0.29, 0.5, f.pos[2]), (0.0, 0.0, 0.0)  # where the wander took it, not blocked
+    target = OffboardSetpoint(north=1.0, east=0.0, down=-1.5, yaw=0.0)  # free: e < 0.3
+    for _ in range(int(6.0 / DT)):
+        t = _run(f, DT, t, target)
+        assert not blocked(*f.pos[:2])
+    assert math.dist(f.pos[:2], (1.0, 0.0)) < 0.8 and f.collisions == 0
+
+
 HOP_MEDIANS_S = {0.75: 0.88, 0.5: 1.35, 0.35: 1.67, 0.2: 2.1}
 """PX4 v1.16 SIH at a quarter of the noise: median time from the setpoint change until the reported
 position is first within r of a 1 m-away target."""

@@ -414,7 +414,8 @@ class MissionDaemon:
         """Hold position. The checkpoint on disk is the one written after the last observed step:
         a move in flight is decided again (identically) on resume, so nothing is written here."""
         self._offboard_wanted = False
-        if self.link.state.mode_name == "OFFBOARD":
+        st = self.link.state
+        if st.mode_name == "OFFBOARD" and st.armed and st.in_air:  # PX4 shows OFFBOARD when disarmed too
             await self.link.set_mode("AUTO.LOITER")
 
     async def _stop_safely(self) -> str:

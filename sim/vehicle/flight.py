@@ -680,8 +680,10 @@ class Flight:
     def _integrate_truth(self, ctl: Guidance, dt: float, collided: bool) -> None:
         """The true state follows the wander-disturbed target; the wander never causes a collision:
         where the disturbed step would enter a blocked point the wander is dropped (reset) and the
-        undisturbed step is taken, and if that is blocked too the vehicle stops there (not counted:
-        collisions stay command-driven, decided on the nominal state)."""
+        undisturbed step is taken; if that is blocked too (the wander left the vehicle beside a corner
+        that the straight way back clips) the true state rejoins the nominal one, which the commanded,
+        guarded lattice moves keep free. Not counted: collisions stay command-driven, decided on the
+        nominal state. (Stopping there instead left the vehicle stuck beside the corner for good.)"""
         assert self.noise is not None
         old = self.pos
         n_e, v_ne, d, vd = self._advance(ctl, dt, self.pos, self.vel, self.noise.wander.sample())
@@ -692,7 +694,8 @@ class Flight:
             self.noise.wander.reset()
             n_e, v_ne, d, vd = self._advance(ctl, dt, self.pos, self.vel, None)
             if blocked(n_e[0], n_e[1]):
-                n_e, v_ne = old[:2], (0.0, 0.0)
+                self.pos, self.vel = self.nom_pos, self.nom_vel
+                return
         self.pos = (n_e[0], n_e[1], d)
         self.vel = (v_ne[0], v_ne[1], vd)
 
