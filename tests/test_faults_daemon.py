@@ -148,8 +148,9 @@ def test_mavlink_silence_long_lands_the_vehicle_and_a_restart_resumes(tmp_path: 
         assert gap is not None and seconds <= float(gap.group(1)) <= seconds + 1.0, log
         assert "heartbeat lost" in log  # both are longer than the daemon's 3 s
         status = r.fault(kind="status")
-        # landed and disarmed where it was (OFFBOARD/disarmed), then put in Hold by the daemon's stop
-        assert not status["armed"] and not status["in_air"] and status["mode"] == "AUTO.LOITER", status
+        # landed and disarmed where it was, shown as OFFBOARD/disarmed as PX4 does; the daemon sends no
+        # mode command to a landed, disarmed vehicle
+        assert not status["armed"] and not status["in_air"] and status["mode"] == "OFFBOARD", status
         summary = json.loads((r.out / "summary.json").read_text())
         assert summary["status"] == "aborted"
         kept = steps(r.out)
