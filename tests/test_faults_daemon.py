@@ -115,8 +115,9 @@ def test_mavlink_silence_short_the_vehicle_returns_to_offboard_and_the_mission_c
     """2 s of silence at speedup 1 (the failsafe's descent runs in sim time, the silence and
     COM_OF_LOSS_T in wall time: only at speedup 1 is this a 2 s silence of a real PX4): ~1 s after
     the last setpoint the vehicle falls back to Position and, without RC, sinks for ~1 s; the stream
-    heard again, it returns to OFFBOARD by itself (as observed on a PX4 v1.16 SIH SITL), climbs back
-    and the mission completes equal to the offline run."""
+    heard again, it returns to OFFBOARD by itself (as observed on a PX4 v1.16 SIH SITL) unless the
+    daemon's re-engage after the telemetry gap is first, climbs back and the mission completes equal
+    to the offline run."""
     with rig(tmp_path, speedup=1.0) as r:
         d = r.daemon()
         r.wait_steps(3, d)
@@ -127,7 +128,9 @@ def test_mavlink_silence_short_the_vehicle_returns_to_offboard_and_the_mission_c
     assert_inside_geofence(r.out)
     sim_log = (tmp_path / "sim.log").read_text()
     assert "offboard lost: failsafe POSCTL" in sim_log, sim_log
-    assert "POSCTL -> OFFBOARD (offboard signal regained: failsafe cleared)" in sim_log, sim_log
+    # back in OFFBOARD: by itself (failsafe cleared) or by the daemon's re-engage, whichever is first
+    back = r"POSCTL -> OFFBOARD \((offboard signal regained: failsafe cleared|commanded)\)"
+    assert re.search(back, sim_log), sim_log
     assert "landed at" not in sim_log.split("offboard lost")[1], sim_log  # it never touched down
     assert "heartbeat lost" not in log and "mission aborted" not in log
 
@@ -280,7 +283,7 @@ def test_zenoh_router_restart(tmp_path: Path) -> None:
     sim = subprocess.Popen(
         radarnav("sim", "--mission", str(DEFAULT), "--world", str(WORLD), "--speedup", str(SPEEDUP),
                  "--mavlink-out", f"udp:127.0.0.1:{udp_out}", "--mavlink-in", f"127.0.0.1:{udp_in}",
-                 "--zenoh-connect", endpoint), stdout=sim_log, stderr=subprocess.STDOUT,
+                 "--zenoh-connect", endpoint, "--noise", "0"), stdout=sim_log, stderr=subprocess.STDOUT,
     )  # fmt: skip
     try:
         while b"sim: vehicle" not in (tmp_path / "sim.log").read_bytes():

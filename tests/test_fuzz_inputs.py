@@ -18,6 +18,7 @@ Defects this fuzzing found in the planner's link are kept fixed by the regressio
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import math
 import random
@@ -321,7 +322,12 @@ def vehicle_datagrams(draw: st.DrawFn, target: VehicleTarget) -> list[tuple[str,
 @pytest.fixture(scope="module", params=[False, True], ids=["unsigned", "signed"])
 def vehicle(request: pytest.FixtureRequest) -> Iterator[VehicleTarget]:
     signed = bool(request.param)
-    port = free_udp_port()
+    # The vehicle sends telemetry to its remote port for as long as this module-scoped fixture lives
+    # (through the link tests too): hold that port, so no later socket of this module (the planner
+    # link under fuzz) is handed the same number and hears a real vehicle's HEARTBEATs.
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", 0))
+    port = int(sink.getsockname()[1])
     config = VehicleConfig(
         remote_port=port,
         listen_host="127.0.0.1",
@@ -329,7 +335,7 @@ def vehicle(request: pytest.FixtureRequest) -> Iterator[VehicleTarget]:
         speedup=4.0,
         signing_key=KEY if signed else None,
     )
-    with VehicleRunner(config) as runner:
+    with contextlib.closing(sink), VehicleRunner(config) as runner:
         t = VehicleTarget(runner, signed)
         if signed:  # frames the vehicle accepts once (COMMAND_LONG for another system): replays later
             for other in (2, 42):

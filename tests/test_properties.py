@@ -36,7 +36,7 @@ from hypothesis import strategies as st
 from planner.agent import Agent
 from planner.math.grid import Grid
 from planner.math.moves import ACTIONS, admissible_mask, move_admissible
-from planner.math.occupancy import MAX_ENERGY_J, OccupancyGrid, Scan, ScanError
+from planner.math.occupancy import MAX_ENERGY_J, SCAN_POSE_MARGIN_M, OccupancyGrid, Scan, ScanError
 from planner.math.radar import Pose, RadarConfig
 from planner.mission import Mission, load_mission, mission_from_data
 from planner.safety import SafeSetpoint, UnsafeSetpoint, guard_setpoint
@@ -504,7 +504,8 @@ def invalid_scans(draw: st.DrawFn) -> tuple[Grid, RadarConfig, Scan]:
             st.sampled_from([math.nan, math.inf, -math.inf, -1e-30, -1.0])
         )
     elif kind == 2:
-        pose = Pose(draw(st.sampled_from([math.nan, grid.x_max_m + 0.1, grid.x_min_m - 1e-6, 1e308])), 0.0)
+        outside = [grid.x_max_m + SCAN_POSE_MARGIN_M + 0.1, grid.x_min_m - SCAN_POSE_MARGIN_M - 1e-6]
+        pose = Pose(draw(st.sampled_from([math.nan, *outside, 1e308])), 0.0)
     elif kind == 3:
         e = e.astype(complex)
     else:

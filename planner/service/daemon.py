@@ -236,6 +236,8 @@ class MissionDaemon:
         st = self.link.state
         if not st.in_air:
             if not st.armed:
+                if st.mode_name == "OFFBOARD":  # PX4 shows OFFBOARD after a landing; it refuses to arm
+                    await self.link.set_mode("AUTO.LOITER")  # there without setpoints: Hold first
                 await self._arm()
             self._enter_phase("taking off")
             if not await self.link.takeoff(self.mission.altitude_m, timeout_s=self.flight.step_timeout_s):
@@ -352,7 +354,13 @@ class MissionDaemon:
     # --- mission ----------------------------------------------------------------------------
     async def _fly(self) -> None:
         self._enter_phase("flying")
-        await self._wait_settled(self._guard(self.agent.position_m), self.link.state.time_boot_ms)
+        here = self._guard(self.agent.position_m)
+        st = self.link.state
+        hop_ms = int(self.flight.min_hop_s * 1000)
+        since_ms = st.time_boot_ms  # a vehicle still on its way (a resume mid-hop) gets a full hop ...
+        if self._arrived(st, here.ned(self.flight.origin_ned_m), since_ms - hop_ms):
+            since_ms -= hop_ms  # ... one already there (after take-off) none
+        await self._wait_settled(here, since_ms)
         if self.proximity is None:
             self._enter_phase("scanning")
             msg = await self._scan_for(-1)
