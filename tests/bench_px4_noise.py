@@ -5,7 +5,8 @@ default) against the same mission noise-free (``--noise 0``), both flown by the 
   targets median <= 2.5 s, max <= 6 s (PX4 v1.16 SITL at stock noise with the old speed-threshold rule:
   median 4.2 s, max 18.2 s).
 * Map error rate among observed cells (MAP map vs the world) for ``SEEDS`` at speedup ``FAST``: noisy
-  minus noise-free, target <= 0.01.
+  minus noise-free, target <= 0.01; and, for robustness, with an EKF position error of
+  ``EKF_ERROR_M`` (``--estimate-error``: the radar measures at the truth, the scan carries the estimate).
 """
 
 from __future__ import annotations
@@ -21,17 +22,18 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT = ROOT / "missions" / "default.yaml"
-SEEDS = (0, 1, 2)
+SEEDS = (0, 1, 2, 3, 4, 5)
+EKF_ERROR_M = 0.08
 FAST = 5.0
 TARGET_STEP_MEDIAN_S = 2.5
 TARGET_STEP_MAX_S = 6.0
 TARGET_MAP_ERROR_DELTA = 0.01
 
 
-def replay(out: Path, seed: int, noise: float, speedup: float) -> Path:
+def replay(out: Path, seed: int, noise: float, speedup: float, estimate_error_m: float = 0.0) -> Path:
     subprocess.run(
         [sys.executable, "-m", "planner.cli", "replay", str(DEFAULT), "--seed", str(seed), "--noise",
-         str(noise), "--speedup", str(speedup), "--out", str(out)],
+         str(noise), "--estimate-error", str(estimate_error_m), "--speedup", str(speedup), "--out", str(out)],
         check=True, capture_output=True, timeout=600, stdin=subprocess.DEVNULL,
     )  # fmt: skip
     return out
@@ -72,11 +74,13 @@ def run() -> dict[str, object]:
                 "hop_s_median": statistics.median(hops),
                 "hop_s_max": max(hops),
             }
-        errors: dict[float, list[float]] = {1.0: [], 0.0: []}
-        for noise, seed in [(n, s) for n in errors for s in SEEDS]:
-            out = replay(tmp / f"map-noise{noise}-seed{seed}", seed, noise, FAST)
-            errors[noise].append(map_error_observed(out, seed))
-    noisy, exact = (float(np.mean(errors[n])) for n in (1.0, 0.0))
+        errors: dict[str, list[float]] = {"noise_1": [], "noise_0": [], "noise_1_ekf": []}
+        runs = {"noise_1": (1.0, 0.0), "noise_0": (0.0, 0.0), "noise_1_ekf": (1.0, EKF_ERROR_M)}
+        for name, seed in [(n, s) for n in errors for s in SEEDS]:
+            noise, ekf = runs[name]
+            out = replay(tmp / f"map-{name}-seed{seed}", seed, noise, FAST, ekf)
+            errors[name].append(map_error_observed(out, seed))
+    noisy, exact, ekf_mean = (float(np.mean(errors[n])) for n in ("noise_1", "noise_0", "noise_1_ekf"))
     stock = timing["noise_1"]
     assert isinstance(stock, dict)
     return {
@@ -87,11 +91,15 @@ def run() -> dict[str, object]:
         "map_error_observed": {
             "seeds": list(SEEDS),
             "speedup": FAST,
-            "noise_1_per_seed": errors[1.0],
-            "noise_0_per_seed": errors[0.0],
+            "noise_1_per_seed": errors["noise_1"],
+            "noise_0_per_seed": errors["noise_0"],
             "noise_1_mean": noisy,
             "noise_0_mean": exact,
             "delta": noisy - exact,
+            "with_ekf_error_m": EKF_ERROR_M,
+            "noise_1_ekf_per_seed": errors["noise_1_ekf"],
+            "noise_1_ekf_mean": ekf_mean,
+            "delta_ekf": ekf_mean - exact,
         },
         "targets_met": {
             "step_median": stock["step_s_median"] <= TARGET_STEP_MEDIAN_S,

@@ -44,7 +44,9 @@ SEED = 1
 # ---------------------------------------------------------------------------------- socket-free
 
 
-def _flight(noise: float, seed: int = SEED, is_blocked: Any = None) -> tuple[Flight, list[str]]:
+def _flight(
+    noise: float, seed: int = SEED, is_blocked: Any = None, estimate_error_m: float = 0.0
+) -> tuple[Flight, list[str]]:
     texts: list[str] = []
     params = params_from_config(VehicleConfig())
     flight = Flight(
@@ -54,7 +56,7 @@ def _flight(noise: float, seed: int = SEED, is_blocked: Any = None) -> tuple[Fli
         "AUTO.LOITER",
         lambda s, t: texts.append(t),
         is_blocked,
-        noise=PositionNoise(noise, seed),
+        noise=PositionNoise(noise, seed, estimate_error_m),
     )
     return flight, texts
 
@@ -68,8 +70,10 @@ def _run(f: Flight, seconds: float, t: float, sp: OffboardSetpoint | None = None
     return t
 
 
-def _hovering_in_offboard(noise: float, seed: int = SEED, is_blocked: Any = None) -> tuple[Flight, float]:
-    f, _ = _flight(noise, seed, is_blocked)
+def _hovering_in_offboard(
+    noise: float, seed: int = SEED, is_blocked: Any = None, estimate_error_m: float = 0.0
+) -> tuple[Flight, float]:
+    f, _ = _flight(noise, seed, is_blocked, estimate_error_m)
     assert f.arm() == MavResult.ACCEPTED and f.takeoff(1.5) == MavResult.ACCEPTED
     sp = OffboardSetpoint(north=0.0, east=0.0, down=-1.5, yaw=0.0)
     t = _run(f, 5.0, 0.0, sp)
@@ -161,8 +165,9 @@ def test_noise_zero_is_exact_and_noise_is_deterministic_per_seed() -> None:
 
 def test_settle_events_fire_with_noise_on_the_nominal_state() -> None:
     """The radar plugin's push path: the vehicle still reports "settled" with noise, judged on the
-    undisturbed (nominal) state, while the true and the reported poses wander around it."""
-    f, t = _hovering_in_offboard(1.0)
+    undisturbed (nominal) state, while the true and the reported poses (with an EKF error) wander
+    around it."""
+    f, t = _hovering_in_offboard(1.0, estimate_error_m=0.08)
     poses: list[SettledPose] = []
     f.settled_listeners.append(poses.append)
     sp = OffboardSetpoint(north=1.0, east=0.0, down=-1.5, yaw=0.0)
@@ -407,11 +412,18 @@ def test_offboard_without_setpoint_disarmed_then_arming_refused() -> None:
 
 
 @pytest.mark.timeout(60)
-def test_local_position_carries_the_noisy_estimate() -> None:
-    """Default noise (1) over UDP: LOCAL_POSITION_NED is the estimate, not the truth, and wanders
-    around the setpoint like PX4's (30 s of sim hover; 0.15-0.7 m mean, a short sample)."""
+@pytest.mark.parametrize("estimate_error_m", [0.0, 0.08])
+def test_local_position_carries_the_noisy_estimate(estimate_error_m: float) -> None:
+    """Default noise (1) over UDP: LOCAL_POSITION_NED wanders around the setpoint like PX4's (30 s of
+    sim hover; 0.15-0.7 m mean, a short sample); it is the truth unless an EKF error is set."""
     port = free_udp_port()
-    config = VehicleConfig(remote_port=port, listen_host="127.0.0.1", listen_port=0, speedup=SPEEDUP)
+    config = VehicleConfig(
+        remote_port=port,
+        listen_host="127.0.0.1",
+        listen_port=0,
+        speedup=SPEEDUP,
+        position_estimate_error_m=estimate_error_m,
+    )
     assert config.position_noise == 1.0  # on by default
     with VehicleRunner(config) as runner, client(port) as conn:
         _takeoff(conn, runner, 1.5)
@@ -434,7 +446,10 @@ def test_local_position_carries_the_noisy_estimate() -> None:
         finally:
             streamer.stop()
     assert 0.15 <= statistics.mean(errors) <= 0.7, statistics.mean(errors)
-    assert statistics.mean(diff_truth) > 0.02  # the estimate is not the truth
+    if estimate_error_m:
+        assert statistics.mean(diff_truth) > 0.02  # the estimate is not the truth
+    else:
+        assert statistics.mean(diff_truth) < 1e-6  # where the vehicle really is
 
 
 async def _mavsdk_session(port: int, body: Any) -> None:
@@ -497,13 +512,15 @@ def test_mavsdk_health_loop_ends_and_offboard_example_without_sleep_works() -> N
 
 @pytest.mark.timeout(60)
 def test_radar_measures_at_the_true_pose_and_stamps_the_reported_one() -> None:
-    """Real Zenoh: the plugin attached to a noisy vehicle (on the ground at the start point, where
-    truth = the lattice point) draws the energies of the true pose and stamps the estimate."""
+    """Real Zenoh: the plugin attached to a noisy vehicle with an EKF error (on the ground at the start
+    point, where truth = the lattice point) draws the energies of the true pose and stamps the estimate."""
     radar, start, seed = RadarConfig(array="10x10"), (1.0, 4.5), 3
     frame = MissionFrame(0.0, 0.0, 1.5)
     world = load_world(WORLD)
     port = free_udp_port()
-    config = _config(port, noise=1.0, home_ned_m=(start[0], start[1], 0.0), seed=5)
+    config = _config(
+        port, noise=1.0, home_ned_m=(start[0], start[1], 0.0), seed=5, position_estimate_error_m=0.08
+    )
     with zenoh_router() as ep, zenoh_client(ep) as session, VehicleRunner(config) as runner:
 
         async def main() -> Any:

@@ -95,7 +95,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     check_world(mission, load_world(world), str(args.mission))  # as simulate does, before anything starts
     out = make_out_dir(args.out)
     sim_log = out / "sim.log"
-    with bundled_sim(args.mission, Path(world), args.seed, args.speedup, sim_log, noise=args.noise) as sim:
+    extra = ["--estimate-error", str(args.estimate_error)]
+    with bundled_sim(args.mission, Path(world), args.seed, args.speedup, sim_log, extra, args.noise) as sim:
         run_args = argparse.Namespace(
             mission=args.mission, mavlink=sim.mavlink, target_system=1, signing_key=None, seed=args.seed,
             out=out, zenoh_connect=[sim.zenoh], zenoh_listen=[], zenoh_mode="client", zenoh_config=None,

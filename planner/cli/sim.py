@@ -21,19 +21,27 @@ from planner.validation import ConfigError
 log = logging.getLogger("radarnav.sim")
 
 NOISE_MAX = 10.0
+ESTIMATE_ERROR_MAX_M = 5.0
 
 
-def noise_scale(text: str) -> float:
-    """``--noise``: the vehicle's PX4 position-noise scale, a finite number with 0 <= x <= NOISE_MAX."""
+def _bounded(text: str, hi: float) -> float:
     try:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(v) or not 0.0 <= v <= NOISE_MAX:
-        raise argparse.ArgumentTypeError(
-            f"expected a finite number with 0 <= noise <= {NOISE_MAX:g}, got {text!r}"
-        )
+    if not math.isfinite(v) or not 0.0 <= v <= hi:
+        raise argparse.ArgumentTypeError(f"expected a finite number with 0 <= x <= {hi:g}, got {text!r}")
     return v
+
+
+def noise_scale(text: str) -> float:
+    """``--noise``: the vehicle's PX4 position-noise scale, a finite number with 0 <= x <= NOISE_MAX."""
+    return _bounded(text, NOISE_MAX)
+
+
+def estimate_error_m(text: str) -> float:
+    """``--estimate-error``: metres, 0 <= x <= ESTIMATE_ERROR_MAX_M."""
+    return _bounded(text, ESTIMATE_ERROR_MAX_M)
 
 
 def add_noise_arg(p: argparse.ArgumentParser) -> None:
@@ -43,6 +51,14 @@ def add_noise_arg(p: argparse.ArgumentParser) -> None:
         type=noise_scale,
         default=1.0,
         help="the vehicle's position-noise scale: 1 = PX4's stock sensor noise (default), 0 = exact",
+    )
+    p.add_argument(
+        "--estimate-error",
+        type=estimate_error_m,
+        default=0.0,
+        metavar="M",
+        help="with noise: std (m, per horizontal axis) of the reported position around the truth, an "
+        "EKF error the telemetry cannot show; the radar measures at the truth (default 0)",
     )
 
 
@@ -84,6 +100,7 @@ async def run_sim(args: argparse.Namespace) -> int:
             args.gcs_out,
             speedup=args.speedup,
             position_noise=args.noise,
+            position_estimate_error_m=args.estimate_error,
             seed=args.seed,
             home_ned_m=(home[0], home[1], 0.0),
             signing_key=key,

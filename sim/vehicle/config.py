@@ -112,6 +112,13 @@ class VehicleConfig(BaseModel):
         le=10.0,
         description="PX4 position-noise scale: 1 = PX4's stock sensor noise, 0 = exact (sim.vehicle.noise)",
     )
+    position_estimate_error_m: float = Field(
+        0.0,
+        ge=0.0,
+        le=5.0,
+        description="with position_noise > 0: std per horizontal axis of the reported position around the "
+        "truth (an EKF error; not observable in PX4's telemetry, so 0 by default)",
+    )
     seed: int = Field(0, ge=0, description="seed of the noise model (deterministic per physics step)")
 
     settle_tolerance_m: float = Field(0.02, gt=0.0)

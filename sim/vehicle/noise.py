@@ -18,9 +18,15 @@ The model (two parts, each per axis, independent between axes):
   acceleration stay physical. The flight model keeps an undisturbed *nominal* state next to it for
   its own decisions (settling, mode progress) and never lets the wander move the vehicle into a
   blocked point of the world.
-* **Estimation error** (:class:`EstimateError`): the reported position is the truth plus a
-  first-order Gauss-Markov error (``EST_POS_*``); the reported velocity is the true velocity plus
-  another one (``EST_VEL_*``, PX4's EKF velocity is noisier than the motion it describes).
+* **Estimation error** (:class:`EstimateError`): the reported velocity is the true velocity plus a
+  first-order Gauss-Markov error (``EST_VEL_*``, PX4's EKF velocity is noisier than the motion it
+  describes). The reported position is the truth plus an optional first-order Gauss-Markov error of
+  ``estimate_error_m`` per horizontal axis (correlation time ``EST_POS_TAU_S``), 0 by default: the
+  telemetry shows only estimate against setpoint, which the wander reproduces; how far PX4's EKF is
+  from the truth cannot be seen in it. A radar beside PX4 that takes its pose from the telemetry
+  (``radarnav radar``) has no such error either. With 0.08 m the map error among observed cells of
+  the default mission rises from 0.03 to 0.08 (``make bench``, section px4_noise): the estimator
+  takes the pose it is told.
 
 ``scale`` is PX4's sensor-noise scale (1 = stock, 0 = exact): a standard deviation ``s1`` at scale 1
 becomes ``s1 * scale ** k``. The exponents ``k`` come from the two measured levels (stock and a
@@ -34,7 +40,7 @@ import math
 import random
 from dataclasses import dataclass
 
-WANDER_H_STD_M = 0.29
+WANDER_H_STD_M = 0.28
 """Per horizontal axis, standard deviation of the true position around the target at scale 1."""
 WANDER_V_STD_M = 0.14
 """Vertical standard deviation of the true position at scale 1."""
@@ -44,11 +50,8 @@ WANDER_ZETA = 0.3
 """Damping ratio of the wander (with omega: position decorrelates in ~2 s, its velocity in ~1.3 s)."""
 WANDER_EXPONENT = 0.8
 
-EST_POS_H_STD_M = 0.08
-"""Per horizontal axis, standard deviation of the reported position around the truth at scale 1."""
-EST_POS_V_STD_M = 0.05
 EST_POS_TAU_S = 2.0
-EST_POS_EXPONENT = 0.8
+"""Correlation time of the (optional) reported-position error around the truth."""
 
 EST_VEL_H_STD_M_S = 0.18
 """Per horizontal axis, standard deviation of the reported velocity around the truth at scale 1."""
@@ -133,12 +136,11 @@ class Wander:
 class EstimateError:
     """Reported minus true position and velocity (see module doc)."""
 
-    def __init__(self, scale: float, rng: random.Random) -> None:
-        ph = scaled_std(EST_POS_H_STD_M, scale, EST_POS_EXPONENT)
-        pv = scaled_std(EST_POS_V_STD_M, scale, EST_POS_EXPONENT)
+    def __init__(self, scale: float, rng: random.Random, position_std_m: float = 0.0) -> None:
+        ph = position_std_m if scale > 0.0 else 0.0
         vh = scaled_std(EST_VEL_H_STD_M_S, scale, EST_VEL_EXPONENT)
         vv = scaled_std(EST_VEL_V_STD_M_S, scale, EST_VEL_EXPONENT)
-        self._pos = [_GaussMarkov1(s, EST_POS_TAU_S, rng) for s in (ph, ph, pv)]
+        self._pos = [_GaussMarkov1(s, EST_POS_TAU_S, rng) for s in (ph, ph, 0.0)]
         self._vel = [_GaussMarkov1(s, EST_VEL_TAU_S, rng) for s in (vh, vh, vv)]
 
     def step(self, dt: float) -> None:
@@ -159,13 +161,15 @@ class EstimateError:
 class PositionNoise:
     """Wander and estimation error of one vehicle, seeded (deterministic per physics step)."""
 
-    def __init__(self, scale: float, seed: int) -> None:
+    def __init__(self, scale: float, seed: int, estimate_error_m: float = 0.0) -> None:
         if not (math.isfinite(scale) and scale >= 0.0):
             raise ValueError(f"position noise scale must be >= 0, got {scale}")
+        if not (math.isfinite(estimate_error_m) and estimate_error_m >= 0.0):
+            raise ValueError(f"position estimate error must be >= 0 m, got {estimate_error_m}")
         self.scale = scale
         rng = random.Random(f"radarnav-vehicle-noise-{int(seed)}")
         self.wander = Wander(scale, rng)
-        self.estimate = EstimateError(scale, rng)
+        self.estimate = EstimateError(scale, rng, estimate_error_m)
 
     @property
     def enabled(self) -> bool:

@@ -97,7 +97,7 @@ class Vehicle:
             c.settle_speed_m_s,
             c.settle_yaw_tolerance_rad,
             link_time_scale=c.speedup,
-            noise=PositionNoise(c.position_noise, c.seed),
+            noise=PositionNoise(c.position_noise, c.seed, c.position_estimate_error_m),
         )
         self.battery = Battery(c.battery_cells, c.battery_drain_pct_per_min)
         self._boot_sim_s = self.clock.now()
