@@ -106,7 +106,7 @@ def check_world(mission: Mission, world: World, source: str = "mission") -> None
     """The one start-point check of every command that has the world (``simulate``, ``evaluate``,
     ``replay``, ``run`` with a mission world): the world has the mission's area, the start is not
     inside an object, and at least one 1 m move out of the start is admissible in the true map
-    (otherwise the vehicle could only hover: MODEL.md E.1). Raises ``ConfigError`` (one line)."""
+    (otherwise the vehicle could only hover, the admissible-move rule). Raises ``ConfigError`` (one line)."""
     if world.grid != mission.grid:
         raise ConfigError(
             f"{source}: area = {mission.area.model_dump()} does not match the world's area "

@@ -18,7 +18,6 @@ Defects this fuzzing found in the planner's link are kept fixed by the regressio
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import json
 import math
 import random
@@ -335,7 +334,7 @@ def vehicle(request: pytest.FixtureRequest) -> Iterator[VehicleTarget]:
         speedup=4.0,
         signing_key=KEY if signed else None,
     )
-    with contextlib.closing(sink), VehicleRunner(config) as runner:
+    with VehicleRunner(config) as runner:
         t = VehicleTarget(runner, signed)
         if signed:  # frames the vehicle accepts once (COMMAND_LONG for another system): replays later
             for other in (2, 42):
@@ -346,6 +345,7 @@ def vehicle(request: pytest.FixtureRequest) -> Iterator[VehicleTarget]:
                 wait_for(lambda: runner.v.link.counters.frames >= n, 5, "a signed frame accepted")  # noqa: B023
                 t.replays.append(frame)
         yield t
+        sink.close()  # the port goes to the client that checks the vehicle
         # after the fuzzing: still obeying a legitimate, correctly signed client
         with client(port, KEY if signed else None) as conn:
             conn.mav.ping_send(42, 9, 0, 0)
