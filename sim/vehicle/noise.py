@@ -25,7 +25,7 @@ The model (two parts, each per axis, independent between axes):
   telemetry shows only estimate against setpoint, which the wander reproduces; how far PX4's EKF is
   from the truth cannot be seen in it. A radar beside PX4 that takes its pose from the telemetry
   (``radarnav radar``) has no such error either. With 0.08 m the map error among observed cells of
-  the default mission rises from 0.03 to 0.08 (``make bench``, section px4_noise): the estimator
+  the default mission rises from 0.028 to 0.072 (6 seeds, ``make bench``, section px4_noise): the estimator
   takes the pose it is told.
 
 ``scale`` is PX4's sensor-noise scale (1 = stock, 0 = exact): a standard deviation ``s1`` at scale 1
