@@ -1,5 +1,5 @@
 # The mission `make demo` flies: the paper's scenario with the 10x10 array, target T1 = (10, 0) m,
-# no exploration (MODEL.md E.6). Live flights use the flight section; the simulator ignores it.
+# no exploration (docs/model.md E.6). Live flights use the flight section; the simulator ignores it.
 name: default
 description: "paper scenario: 10x10 array, target T1 [10, 0], start (1, 4.5), T_M = 13, T_H = 4, gamma = 0.89"
 area: {x_min_m: 0.0, x_max_m: 10.0, y_min_m: 0.0, y_max_m: 10.0, cell_m: 0.5}

@@ -1,4 +1,4 @@
-"""The mission core shared by the offline simulator and the live daemon (MODEL.md E.4).
+"""The mission core shared by the offline simulator and the live daemon (docs/model.md E.4).
 
 Pure and deterministic: the same mission, seed and measurements give the same decisions, so a live
 flight reproduces the offline simulation step for step. Per step k (k = 0 .. T_M - 1)::
@@ -12,7 +12,7 @@ Randomness comes only from per-step generators seeded by (seed, stream, k): the 
 ``ok[rng.integers(len(ok))]``), the random baseline ``np.random.default_rng([seed, 4, k])``.
 Nothing else is hidden: ``checkpoint()`` / ``Agent.restore`` capture the whole state.
 
-Initial scan (``policy.initial_scan``, MODEL.md E.4 option): the agent starts in phase ``initial``
+Initial scan (``policy.initial_scan``, docs/model.md E.4 option): the agent starts in phase ``initial``
 and expects ``observe_initial(scan, stat)`` (or ``observe``) with the scan taken at the start point
 before the first ``decide``. Its record has ``step = -1`` and the step counter stays 0. The offline
 simulator draws it from the step -1 streams of the radar plugin

@@ -42,7 +42,7 @@ _STRICT = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class MissionArea(BaseModel):
-    """The mapping lattice: cells of ``cell_m`` centred on ``x_min_m + i cell_m`` (MODEL.md E.6)."""
+    """The mapping lattice: cells of ``cell_m`` centred on ``x_min_m + i cell_m`` (docs/model.md E.6)."""
 
     model_config = _STRICT
 
@@ -89,7 +89,7 @@ class MissionArea(BaseModel):
 
 
 class BeliefConfig(BaseModel):
-    """Occupancy estimator options (MODEL.md B.3/B.4)."""
+    """Occupancy estimator options (docs/model.md B.3/B.4)."""
 
     model_config = _STRICT
 
@@ -98,7 +98,7 @@ class BeliefConfig(BaseModel):
 
 
 class DetectorConfig(BaseModel):
-    """Target detector: P_FA* and the link budget the planner assumes (MODEL.md C)."""
+    """Target detector: P_FA* and the link budget the planner assumes (docs/model.md C)."""
 
     model_config = _STRICT
 
@@ -165,7 +165,7 @@ def _area_of(info: ValidationInfo) -> Grid | None:
 
 
 class Mission(BaseModel):
-    """One mission: where, how long, with which sensors, and which policy (MODEL.md E.4)."""
+    """One mission: where, how long, with which sensors, and which policy (docs/model.md E.4)."""
 
     model_config = _STRICT
 

@@ -2,7 +2,7 @@
 
 ``guard_setpoint`` is the only constructor of ``SafeSetpoint`` the service uses, and the setpoint
 streamer accepts nothing else. The move rule itself is ``planner.math.moves.move_admissible``
-(MODEL.md E.1), shared with the policy and the simulated proximity sensor.
+(docs/model.md E.1), shared with the policy and the simulated proximity sensor.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ class SafeSetpoint:
     altitude_m: float
 
     def ned(self, origin_ned_m: tuple[float, float]) -> tuple[float, float, float]:
-        """Grid -> PX4 local NED (INTERFACES.md §1): north = o_n + x, east = o_e + y, down = -alt."""
+        """Grid -> PX4 local NED (docs/interfaces.md §1): north = o_n + x, east = o_e + y, down = -alt."""
         return (origin_ned_m[0] + self.x_m, origin_ned_m[1] + self.y_m, -self.altitude_m)
 
 

@@ -1,4 +1,4 @@
-"""Offline mission simulator (MODEL.md E.4): the planner's ``Agent`` against the true world, no I/O.
+"""Offline mission simulator (docs/model.md E.4): the planner's ``Agent`` against the true world, no I/O.
 
 Step k (k = 0 .. T_M - 1): proximity verdict at the current point (``WorldSensors.proximity``),
 ``decide``, ``apply``, then at the point reached by move k the scan

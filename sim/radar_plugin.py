@@ -3,7 +3,7 @@ the pose the vehicle reports.
 
 Publishes one scan on ``radarnav/<id>/radar/scan`` each time the vehicle settles on a lattice point,
 answers the queryable ``radarnav/<id>/radar/trigger`` (optionally ``?step=k``) with a scan taken now,
-and holds the liveliness token ``radarnav/<id>/alive`` while it runs (INTERFACES.md §3).
+and holds the liveliness token ``radarnav/<id>/alive`` while it runs (docs/interfaces.md §3).
 
 Measurements equal the offline simulator's:
 

@@ -1,4 +1,4 @@
-"""Energy detector (MODEL.md C): consistent threshold / P_FA / P_D pair, link budget, Monte Carlo."""
+"""Energy detector (docs/model.md C): consistent threshold / P_FA / P_D pair, link budget, Monte Carlo."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""LOS test (MODEL.md C.5) and the E.6 scene's LOS facts."""
+"""LOS test (docs/model.md C.5) and the E.6 scene's LOS facts."""
 
 import numpy as np
 

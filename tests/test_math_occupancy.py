@@ -1,4 +1,4 @@
-"""Occupancy update (MODEL.md B): convergence, untouched cells, bad scans leave the belief unchanged."""
+"""Occupancy update (docs/model.md B): convergence, untouched cells, bad scans leave the belief unchanged."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""Radar model (MODEL.md A): constants derived from the primary parameters, gain pattern, SNR table."""
+"""Radar model (docs/model.md A): constants derived from the primary parameters, gain pattern, SNR table."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""The paper's scenarios over 50 seeds: look-ahead vs every baseline (MODEL.md E.6, issue 3).
+"""The paper's scenarios over 50 seeds: look-ahead vs every baseline (docs/model.md E.6, issue 3).
 
 Claim under test: look-ahead's mean discounted joint reward beats every baseline, and its final-step
 P_D is not lower than sweep's and random's. Measured (seeds 0-49, see docs/policy-evaluation.md) it

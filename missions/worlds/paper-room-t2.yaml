@@ -1,4 +1,4 @@
-# The reference scene of MODEL.md E.6 (the paper's Fig. 2) with the target at T2 = (10, 10) m:
+# The reference scene of docs/model.md E.6 (the paper's Fig. 2) with the target at T2 = (10, 10) m:
 # same area and objects as paper-room.yaml, only the target differs.
 name: paper-room-t2
 area: {x_min_m: 0.0, x_max_m: 10.0, y_min_m: 0.0, y_max_m: 10.0, cell_m: 0.5}
@@ -7,4 +7,4 @@ objects:
   - {name: wall-segment, x_m: [5.0, 8.0], y_m: [3.5, 4.0]}
   - {name: object-3, x_m: [6.0, 7.0], y_m: [6.0, 8.0]}
 target: {x_m: 10.0, y_m: 10.0}
-link_budget: {}   # MODEL.md C.4 defaults
+link_budget: {}   # docs/model.md C.4 defaults

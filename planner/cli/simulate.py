@@ -1,4 +1,4 @@
-"""``radarnav simulate``: one offline mission (MODEL.md E.4) against the mission's world file.
+"""``radarnav simulate``: one offline mission (docs/model.md E.4) against the mission's world file.
 
 Writes ``trajectory.png`` (trajectory over the final belief map, target, start and end, like the
 paper's Figs. 5-6), ``curves.png`` (entropy and P_D vs step), ``steps.jsonl`` (one record per step,

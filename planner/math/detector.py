@@ -1,4 +1,4 @@
-"""Target energy detector (MODEL.md C): threshold, P_FA, P_D (consistent real-sample pair), link budget.
+"""Target energy detector (docs/model.md C): threshold, P_FA, P_D (consistent real-sample pair), link budget.
 
 P_FA(xi) = Q(N_s/2, xi/2) = chi2.sf(xi, N_s)            (eq. (pfa), shape N_s/2)
 xi       = chi2.isf(P_FA*, N_s)                          (eq. (threshold))
@@ -17,7 +17,7 @@ from planner.math.radar import C_M_S, K_BOLTZMANN_J_K, T0_K, db_to_linear, dbm_t
 
 
 class LinkBudget(BaseModel):
-    """Target beacon link budget (MODEL.md C.4)."""
+    """Target beacon link budget (docs/model.md C.4)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 

@@ -1,4 +1,4 @@
-"""Binary entropy in nats and the map entropy H(b) of MODEL.md D.1 (the paper's eq. (entropy))."""
+"""Binary entropy in nats and the map entropy H(b) of docs/model.md D.1 (the paper's eq. (entropy))."""
 
 from __future__ import annotations
 
@@ -27,5 +27,5 @@ def entropy_of_logodds(logodds: np.ndarray | float) -> np.ndarray:
 
 
 def map_entropy(belief: np.ndarray) -> float:
-    """H(b) = sum over all cells of h(b_i), nats (MODEL.md D.1)."""
+    """H(b) = sum over all cells of h(b_i), nats (docs/model.md D.1)."""
     return float(binary_entropy(belief).sum())

@@ -1,6 +1,6 @@
-"""The mapping lattice (MODEL.md A.1/E.6): cells centred on lattice points, indexed ``[ix, iy]``.
+"""The mapping lattice (docs/model.md A.1/E.6): cells centred on lattice points, indexed ``[ix, iy]``.
 
-Grid frame: ``x_m`` along NED north, ``y_m`` along NED east (INTERFACES.md §1), so an angle
+Grid frame: ``x_m`` along NED north, ``y_m`` along NED east (docs/interfaces.md §1), so an angle
 ``atan2(dy, dx)`` in this frame is a NED yaw (0 = north, clockwise positive).
 """
 

@@ -1,4 +1,4 @@
-"""Line-of-sight obstruction test (MODEL.md C.5): Liang-Barsky clipping against open cell squares.
+"""Line-of-sight obstruction test (docs/model.md C.5): Liang-Barsky clipping against open cell squares.
 
 A segment is blocked by an occupied cell iff it crosses the cell's open square with positive
 length; the cells containing the two end points are excluded, and segments that only touch an

@@ -1,4 +1,4 @@
-"""Action set and collision mask (MODEL.md E.1): moves of exactly 1 m along +-x, +-y (hover optional).
+"""Action set and collision mask (docs/model.md E.1): moves of exactly 1 m along +-x, +-y (hover optional).
 
 A move is admissible iff its destination lies inside the geofence and the destination cell and
 every cell it passes on the way (half-way, for 0.5 m cells) are free in the given map. This is

@@ -1,4 +1,4 @@
-"""Occupancy-grid belief and its per-cell log-odds update (MODEL.md B.2, the paper's eq. (update)).
+"""Occupancy-grid belief and its per-cell log-odds update (docs/model.md B.2, the paper's eq. (update)).
 
 Per beam, with z = e/E_n and x = E_i(b)/E_n (so v0 = 1/Np, v1 = (1 + 2x)/Np in units of E_n^2):
 
@@ -110,7 +110,7 @@ class OccupancyGrid:
         """Apply one scan; returns the per-footprint-cell LLR. Invalid scans raise and change nothing.
 
         With the ``occlusion`` option, footprint cells whose line of sight crosses a believed
-        occupied cell (b > 0.5) are skipped (MODEL.md A.7).
+        occupied cell (b > 0.5) are skipped (docs/model.md A.7).
         """
         energy = validate_scan(scan, self.radar, self.grid)
         fp = self.footprint(scan.pose)

@@ -1,4 +1,4 @@
-"""Radar measurement model (MODEL.md A): timing, URA gain, per-cell energy E_l(b), forward model A.7.
+"""Radar measurement model (docs/model.md A): timing, URA gain, per-cell energy E_l(b), forward model A.7.
 
 Every constant is derived from the primary parameters of ``RadarConfig``; energies are handled in
 units of the noise energy E_n (``x = E/E_n``, eq. (OBS)/(stat_ebs)) so the numbers stay O(1).
@@ -40,7 +40,7 @@ def wrap_angle(a: np.ndarray | float) -> np.ndarray:
 
 
 class RadarConfig(BaseModel):
-    """Primary radar parameters (MODEL.md A.1) and the model options of A.4-A.7 and B.2."""
+    """Primary radar parameters (docs/model.md A.1) and the model options of A.4-A.7 and B.2."""
 
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 

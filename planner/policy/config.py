@@ -1,4 +1,4 @@
-"""Policy and reward parameters (the ``policy`` section of a mission file, MODEL.md D and E)."""
+"""Policy and reward parameters (the ``policy`` section of a mission file, docs/model.md D and E)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ POLICY_NAMES: tuple[str, ...] = ("lookahead", "greedy", "sweep", "random", "fron
 
 
 class RewardConfig(BaseModel):
-    """r = w_map * r_map(H) + w_d * P_D (MODEL.md D.3).
+    """r = w_map * r_map(H) + w_d * P_D (docs/model.md D.3).
 
     ``scaled`` (default): r_map = H_ref / H; ``paper_raw``: 1 / H; ``linear``: 1 - H / H_ref;
     ``gain``: (H_prev - H) / H_ref per step. H_ref = N_cells ln 2.
@@ -25,7 +25,7 @@ class RewardConfig(BaseModel):
 
 
 class PolicyConfig(BaseModel):
-    """Which policy flies the mission and its parameters (MODEL.md E)."""
+    """Which policy flies the mission and its parameters (docs/model.md E)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 

@@ -1,4 +1,4 @@
-"""Algorithm 1: exhaustive finite-horizon look-ahead (MODEL.md E.2) with the exact speed-ups of E.5.
+"""Algorithm 1: exhaustive finite-horizon look-ahead (docs/model.md E.2) with the exact speed-ups of E.5.
 
 For every admissible action sequence a_0..a_{T_H-1} (first move: the proximity verdict; deeper
 moves: the MAP map; geofence always; a node with no admissible move hovers in place)

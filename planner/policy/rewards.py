@@ -1,4 +1,4 @@
-"""Rewards of MODEL.md D: map entropy (nats), predicted belief (option A / B), detection reward P_D.
+"""Rewards of docs/model.md D: map entropy (nats), predicted belief (option A / B), detection reward P_D.
 
 Option A (default, D.2): per position p and footprint cell i, the expected per-scan LLR under each
 hypothesis, summed over the beams the update uses (``Footprint.snr_update``, so the ``beams`` option is
@@ -80,7 +80,7 @@ def choose_first_within(q: Sequence[float] | np.ndarray, tol: float = Q_TOL) -> 
 
 @dataclass(frozen=True)
 class PositionData:
-    """Geometry-only quantities of one UAV position (cached for the episode, MODEL.md E.5 item 2)."""
+    """Geometry-only quantities of one UAV position (cached for the episode, docs/model.md E.5 item 2)."""
 
     x_m: float
     y_m: float

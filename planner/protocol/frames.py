@@ -1,10 +1,10 @@
-"""Grid frame <-> PX4 local NED (INTERFACES.md §1) and the 1 m UAV lattice.
+"""Grid frame <-> PX4 local NED (docs/interfaces.md §1) and the 1 m UAV lattice.
 
 Grid coordinates ``(x_m, y_m)`` map to local NED as ``north = origin_n + x_m``,
 ``east = origin_e + y_m``, ``down = -altitude_m``. Yaw is NED radians (0 = north) in both frames,
 because the grid's x axis is north and its y axis is east.
 
-The UAV lattice is ``start + integer metres`` in the grid frame (MODEL.md E.1). A live vehicle never
+The UAV lattice is ``start + integer metres`` in the grid frame (docs/model.md E.1). A live vehicle never
 sits exactly on a lattice point; ``Lattice.snap`` returns the exact lattice point when the position is
 within ``SNAP_TOL_M`` (0.10 m) of it. Both the radar plugin (forward model) and the planner (belief
 update) use the snapped point, which is what makes a live run reproduce the offline simulation
@@ -36,7 +36,7 @@ class NedPose:
 
 @dataclass(frozen=True)
 class MissionFrame:
-    """Mission origin in local NED and the flight altitude (INTERFACES.md §1)."""
+    """Mission origin in local NED and the flight altitude (docs/interfaces.md §1)."""
 
     origin_n_m: float = 0.0
     origin_e_m: float = 0.0

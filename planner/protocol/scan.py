@@ -1,4 +1,4 @@
-"""Wire format of one radar scan (INTERFACES.md §3), version 1. Pure: no Zenoh, no ``sim`` import.
+"""Wire format of one radar scan (docs/interfaces.md §3), version 1. Pure: no Zenoh, no ``sim`` import.
 
 Layout (all integers little-endian), documented with an example in ``docs/scan-format.md``::
 
@@ -95,7 +95,7 @@ class ScanRejected(ValueError):
 
 @dataclass(frozen=True)
 class ArrayConfig:
-    """The array configuration a scan was taken with (MODEL.md A.1-A.2)."""
+    """The array configuration a scan was taken with (docs/model.md A.1-A.2)."""
 
     n_ant: int
     n_rot: int
@@ -124,7 +124,7 @@ class ArrayConfig:
 
 @dataclass(frozen=True)
 class DetectorStatistic:
-    """Target energy-detector statistic Lambda and its number of real samples N_s (MODEL.md C)."""
+    """Target energy-detector statistic Lambda and its number of real samples N_s (docs/model.md C)."""
 
     statistic: float
     n_samples: int

@@ -1,4 +1,4 @@
-"""Zenoh session helpers for loopback deployments (INTERFACES.md §3).
+"""Zenoh session helpers for loopback deployments (docs/interfaces.md §3).
 
 Every session built here has multicast and gossip scouting disabled and explicit ``listen`` /
 ``connect`` endpoints, so nothing is discovered implicitly. A user JSON5 config file (TLS, ACL,
@@ -30,7 +30,7 @@ MODES: tuple[str, ...] = ("peer", "client", "router")
 #: ``<proto>/<address>`` as zenoh accepts it, e.g. ``tcp/127.0.0.1:7447``, ``tls/host:7447``.
 ENDPOINT_RE = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/\S+$")
 
-# Key expressions (INTERFACES.md §3).
+# Key expressions (docs/interfaces.md §3).
 KEY_PREFIX = "radarnav"
 
 

@@ -1,4 +1,4 @@
-"""ROS map_server export (INTERFACES.md §4): trinary PGM + YAML, ENU, row 0 at the top.
+"""ROS map_server export (docs/interfaces.md §4): trinary PGM + YAML, ENU, row 0 at the top.
 
 The grid frame is x = north, y = east; ROS maps are ENU (x = east, y = north), so the image's
 columns run along grid y (east) and its rows along grid x (north), top row = northmost.
