@@ -263,6 +263,17 @@ def _commands(peer: Peer, command: int) -> list[Any]:
     return [m for m in peer.received() if m.get_type() == "COMMAND_LONG" and m.command == command]
 
 
+async def _first_commands(peer: Peer, command: int, timeout_s: float = 2.0) -> list[Any]:
+    """The COMMAND_LONGs of ``command`` the peer receives first (polled; [] after ``timeout_s``)."""
+    got: list[Any] = []
+    for _ in range(int(timeout_s / 0.02)):
+        await asyncio.sleep(0.02)
+        got += _commands(peer, command)
+        if got:
+            break
+    return got
+
+
 def test_takeoff_param7_is_home_amsl_plus_altitude_and_requests_home_when_unknown() -> None:
     """A bare autopilot peer: no home yet → the link requests HOME_POSITION (512, param1 242); the
     peer answers with HOME_POSITION at 488.123 m AMSL; NAV_TAKEOFF then carries 489.623."""
@@ -276,24 +287,14 @@ def test_takeoff_param7_is_home_amsl_plus_altitude_and_requests_home_when_unknow
             peer.send(heartbeat())
             assert await link.wait_for(lambda s: link.target_system == 1, 3)
             task = asyncio.create_task(link.takeoff(1.5, timeout_s=0.5))
-            requests: list[Any] = []
-            for _ in range(100):
-                await asyncio.sleep(0.02)
-                requests += _commands(peer, M.MAV_CMD_REQUEST_MESSAGE)
-                if requests:
-                    break
+            requests = await _first_commands(peer, M.MAV_CMD_REQUEST_MESSAGE)
             assert requests and requests[0].param1 == M.MAVLINK_MSG_ID_HOME_POSITION
             q = [1.0, 0.0, 0.0, 0.0]
             peer.send(
                 M.MAVLink_command_ack_message(M.MAV_CMD_REQUEST_MESSAGE, 0, 0, 0, 1, 191),
                 M.MAVLink_home_position_message(473977420, 85455940, 488123, 0, 0, 0, q, 0, 0, 0),
             )
-            takeoffs: list[Any] = []
-            for _ in range(100):
-                await asyncio.sleep(0.02)
-                takeoffs += _commands(peer, M.MAV_CMD_NAV_TAKEOFF)
-                if takeoffs:
-                    break
+            takeoffs = await _first_commands(peer, M.MAV_CMD_NAV_TAKEOFF)
             assert takeoffs and takeoffs[0].param7 == pytest.approx(489.623, abs=1e-3)
             assert math.isnan(takeoffs[0].param4)
             assert link.state.home_source == "HOME_POSITION"
@@ -320,12 +321,7 @@ def test_takeoff_home_from_global_position_int() -> None:
             assert link.state.home_amsl_m == pytest.approx(500.0)
             assert link.state.home_source == "GLOBAL_POSITION_INT"
             task = asyncio.create_task(link.takeoff(2.0, timeout_s=0.3))
-            takeoffs: list[Any] = []
-            for _ in range(100):
-                await asyncio.sleep(0.02)
-                takeoffs += _commands(peer, M.MAV_CMD_NAV_TAKEOFF)
-                if takeoffs:
-                    break
+            takeoffs = await _first_commands(peer, M.MAV_CMD_NAV_TAKEOFF)
             assert takeoffs[0].param7 == pytest.approx(502.0)
             assert _commands(peer, M.MAV_CMD_REQUEST_MESSAGE) == []  # home was known: not requested
             assert await task is False  # no ACK, no climb in 0.3 s

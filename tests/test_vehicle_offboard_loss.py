@@ -26,6 +26,7 @@ from sim.vehicle.params import (
     OBL_STABILIZED,
 )
 from sim.vehicle.vehicle import params_from_config
+from tests.vehicle_helpers import run_flight
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -42,12 +43,7 @@ def _flight() -> tuple[Flight, list[tuple[int, str]]]:
 
 
 def _run(f: Flight, seconds: float, t: float, sp: OffboardSetpoint | None = None) -> float:
-    for _ in range(int(round(seconds / DT))):
-        t += DT
-        if sp is not None:
-            f.on_setpoint(sp, t)
-        f.step(DT, t)
-    return t
+    return run_flight(f, seconds, t, sp, DT)
 
 
 def _in_offboard_at_the_setpoint(action: int | None = None) -> tuple[Flight, list[tuple[int, str]], float]:

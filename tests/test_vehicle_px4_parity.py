@@ -32,7 +32,15 @@ from sim.vehicle.flight import Flight, LandedState, MavResult, OffboardSetpoint,
 from sim.vehicle.noise import PositionNoise
 from sim.vehicle.vehicle import params_from_config
 from sim.world import load_world
-from tests.vehicle_helpers import MavClient, SetpointStreamer, VehicleRunner, client, free_udp_port, wait_for
+from tests.vehicle_helpers import (
+    MavClient,
+    SetpointStreamer,
+    VehicleRunner,
+    client,
+    free_udp_port,
+    run_flight,
+    wait_for,
+)
 from tests.zenoh_helpers import WORLD, zenoh_client, zenoh_router
 
 M = mavlink
@@ -62,12 +70,7 @@ def _flight(
 
 
 def _run(f: Flight, seconds: float, t: float, sp: OffboardSetpoint | None = None) -> float:
-    for _ in range(int(round(seconds / DT))):
-        t += DT
-        if sp is not None:
-            f.on_setpoint(sp, t)
-        f.step(DT, t)
-    return t
+    return run_flight(f, seconds, t, sp, DT)
 
 
 def _hovering_in_offboard(

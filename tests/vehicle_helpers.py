@@ -17,7 +17,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from sim.vehicle import Vehicle, VehicleConfig
-from sim.vehicle.flight import BlockedFn
+from sim.vehicle.flight import BlockedFn, Flight, OffboardSetpoint
 
 CLIENT_SYSID = 250
 CLIENT_COMPID = 190
@@ -28,6 +28,17 @@ def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+def run_flight(f: Flight, seconds: float, t: float, sp: OffboardSetpoint | None, dt: float) -> float:
+    """Step a socket-free ``Flight`` for ``seconds`` of sim time from ``t`` (``sp`` streamed at every
+    step, as a companion would); returns the new time."""
+    for _ in range(int(round(seconds / dt))):
+        t += dt
+        if sp is not None:
+            f.on_setpoint(sp, t)
+        f.step(dt, t)
+    return t
 
 
 def wait_for(predicate: Callable[[], bool], timeout_s: float, what: str = "condition") -> None:
