@@ -6,7 +6,8 @@ arrived, take the scan of step k (trigger query with the step number, so a resta
 scan) at the pose the vehicle reports, update the estimator, append the step log, write an atomic
 checkpoint.
 
-Arrival is judged so that PX4's position noise cannot stall it: the reported position within
+Arrival is judged so that PX4's position noise cannot stall it (``arrival``, with the first hop's
+allowance): the reported position within
 ``flight.settle_tolerance_m`` of the lattice point, at least ``flight.min_hop_s`` of vehicle time
 (``time_boot_ms``) after the setpoint changed. No speed threshold: PX4's velocity estimate while
 hovering at stock noise is 0.35 m/s on average. Safety does not depend on it: the guard decides on
@@ -38,7 +39,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import math
 import time
 from pathlib import Path
 from typing import Any
@@ -52,7 +52,7 @@ from planner.mission import Mission
 from planner.protocol.frames import MissionFrame
 from planner.protocol.scan import ScanMessage
 from planner.safety import SafeSetpoint, UnsafeSetpoint, guard_setpoint
-from planner.service import run_lock, safe_stop
+from planner.service import arrival, run_lock, safe_stop
 from planner.service.checkpoint import CheckpointError
 from planner.service.mavlink_link import MavlinkLink
 from planner.service.offboard_watch import HEARTBEAT_LOST_S, OffboardWatch
@@ -61,6 +61,7 @@ from planner.service.radar_link import RadarLink, RadarUnavailable
 from planner.service.run_record import RunRecord
 from planner.service.setpoints import SetpointStreamer
 from planner.service.start_checks import check_owner, check_position_source, check_start_distance
+from planner.service.state_publisher import StatePublisher
 from planner.service.vehicle_state import VehicleState
 
 __all__ = ["DaemonResult", "MissionAborted", "MissionDaemon", "VehicleNotOurs"]
@@ -115,6 +116,7 @@ class MissionDaemon:
             raise
         if resumed is not None:
             self.agent, self.proximity = resumed
+        self.states = StatePublisher.of_daemon(self, fresh=resumed is None)  # planner state, off the loop
 
     # --- public ----------------------------------------------------------------------------
     def request_stop(self) -> None:
@@ -128,21 +130,29 @@ class MissionDaemon:
         try:
             await asyncio.wait({mission, stop}, return_when=asyncio.FIRST_COMPLETED)
             if mission.done():
-                return mission.result()
+                return self._published(mission.result())
             mission.cancel()
             await asyncio.gather(mission, return_exceptions=True)
             phase = self.phase
             action = await self._stop_safely()
             log.info("stop requested while %s at step %d: %s", phase, self.agent.step, action)
-            return DaemonResult("interrupted", f"signal while {phase}", self.agent.step, self._counters())
+            return self._published(
+                DaemonResult("interrupted", f"signal while {phase}", self.agent.step, self._counters())
+            )
         finally:
             stop.cancel()
             await self.streamer.stop()
+            await self.states.close()
             self._lock.release()
+
+    def _published(self, result: DaemonResult) -> DaemonResult:
+        self.states.final(result.status, result.reason)  # the page's last state: done, aborted, ...
+        return result
 
     def _enter_phase(self, phase: str) -> None:
         self.phase = phase
         log.info("phase: %s", phase)
+        self.states.publish(phase)
 
     async def _mission(self) -> DaemonResult:
         try:
@@ -244,13 +254,12 @@ class MissionDaemon:
         await self.offboard.ensure_link_and_mode()
 
     def _arrived(self, st: VehicleState, ned: tuple[float, float, float], since_ms: int) -> bool:
-        """The step rule: near the lattice point, and long enough after the setpoint (vehicle clock)."""
-        if st.position_ned_m is None:
-            return False
-        hop_s = (st.time_boot_ms - since_ms) / 1000.0
-        return hop_s >= self.flight.min_hop_s and math.dist(st.position_ned_m, ned) <= (
-            self.flight.settle_tolerance_m
-        )
+        """The step rule (``arrival.arrived``) with this mission's tolerance and hop time."""
+        f = self.flight
+        return arrival.arrived(
+            st.position_ned_m, st.time_boot_ms, ned, since_ms,
+            min_hop_s=f.min_hop_s, settle_tolerance_m=f.settle_tolerance_m,
+        )  # fmt: skip
 
     async def _wait_settled(self, target: SafeSetpoint, since_ms: int) -> float:
         """Wait until the vehicle has arrived at ``target``; returns the hop time on the vehicle clock."""
@@ -261,7 +270,7 @@ class MissionDaemon:
             self.record.check_recording()
             st = self.link.state
             if self._arrived(st, ned, since_ms):
-                return (st.time_boot_ms - since_ms) / 1000.0
+                return arrival.hop_s(st.time_boot_ms, since_ms)
             if time.monotonic() > deadline and st.heartbeat_age_s() < HEARTBEAT_LOST_S:
                 raise MissionAborted(
                     f"step timeout: vehicle did not arrive at {ned} within {self.flight.step_timeout_s} s"
@@ -286,11 +295,11 @@ class MissionDaemon:
     async def _fly(self) -> None:
         self._enter_phase("flying")
         here = self._guard(self.agent.position_m)
-        st = self.link.state
-        hop_ms = int(self.flight.min_hop_s * 1000)
-        since_ms = st.time_boot_ms  # a vehicle still on its way (a resume mid-hop) gets a full hop ...
-        if self._arrived(st, here.ned(self.flight.origin_ned_m), since_ms - hop_ms):
-            since_ms -= hop_ms  # ... one already there (after take-off) none
+        st, f = self.link.state, self.flight
+        since_ms = arrival.first_hop_since_ms(  # at the start already (after take-off): no hop to wait
+            st.position_ned_m, st.time_boot_ms, here.ned(f.origin_ned_m),
+            min_hop_s=f.min_hop_s, settle_tolerance_m=f.settle_tolerance_m,
+        )  # fmt: skip
         await self._wait_settled(here, since_ms)
         if self.proximity is None:
             self._enter_phase("scanning")
@@ -301,6 +310,7 @@ class MissionDaemon:
                 rec = self.agent.observe_initial(self._grid_scan(msg), msg.detector.statistic)
                 line = rec.as_dict()
             await self._persist(line)
+            self.states.publish("flying")  # the map of the initial scan
             if self.agent.step == 0 and not self.agent.first_move_mask(self.proximity).any():
                 raise MissionAborted(  # what simulate refuses before it starts: here the first scan tells
                     f"start_m = {list(self.mission.start_m)}: no admissible first move (proximity "
@@ -328,13 +338,7 @@ class MissionDaemon:
                 raise MissionAborted(f"step {self.agent.step}: scan unusable: {exc}") from exc
             self.proximity = np.asarray(msg.proximity_free, dtype=bool)
             await self._persist({**record.as_dict(), "hop_s": hop_s, "wall_time_s": time.time()})
-            self.radar.publish_state(
-                {
-                    "step": self.agent.step,
-                    "position_m": list(self.agent.position_m),
-                    "entropy_nats": self.agent.belief.entropy(),
-                }
-            )
+            self.states.publish("flying", decision, record)
             log.info("step %d/%d done at %s", self.agent.step, self.mission.steps, self.agent.position_m)
 
     async def _end_action(self) -> None:
