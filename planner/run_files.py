@@ -11,6 +11,7 @@ from typing import Any
 STEPS_FILE = "steps.jsonl"
 SUMMARY_FILE = "summary.json"
 CHECKPOINT_FILE = "checkpoint.json"
+PLANNER_STATE_FILE = "planner_state.jsonl"  # every published planner state (docs/planner-state-format.md)
 
 
 def step_line(record: Mapping[str, Any]) -> str:

@@ -10,7 +10,7 @@
 * Liveliness subscriber on ``radarnav/<id>/alive`` (with history): ``alive`` follows the radar plugin's
   token; ``on_alive_change(bool)`` is called on every change. A token that reappears (plugin
   restarted, its sequence numbers start again) resets the sequence check.
-* ``publish_state(dict)`` puts JSON on ``radarnav/<id>/planner/state``.
+* ``publish_state(dict | bytes)`` puts JSON on ``radarnav/<id>/planner/state`` (docs/planner-state-format.md).
 
 Trust (docs/scan-format.md, "Version 2" and "Plausibility"; docs/security.md, "Scans"): with a
 ``scan_key`` every message must be a version-2 message whose HMAC verifies, and a reply must carry the
@@ -349,13 +349,19 @@ class RadarLink:
         return None
 
     # --- planner state ------------------------------------------------------------------------
-    def publish_state(self, state: Mapping[str, Any]) -> None:
-        """Put ``state`` as JSON (NaN/inf become null) on ``radarnav/<id>/planner/state``."""
-        if self._state_pub is None:
+    def publish_state(self, state: Mapping[str, Any] | bytes) -> None:
+        """Put ``state`` on ``radarnav/<id>/planner/state``: bytes as they are (an encoded message of
+        ``planner.protocol.planner_state``), a mapping as JSON (NaN/inf become null). Callable from any
+        thread (``planner.service.state_publisher`` puts from its worker)."""
+        pub = self._state_pub
+        if pub is None:
             raise RuntimeError("RadarLink.start() has not run")
-        body = json.dumps(
-            _finite_or_none(json.loads(json.dumps(dict(state), default=json_default))),
-            separators=(",", ":"),
-            allow_nan=False,
-        )
-        self._state_pub.put(body.encode(), encoding=zenoh.Encoding.APPLICATION_JSON)
+        if isinstance(state, bytes):
+            data = state
+        else:
+            data = json.dumps(
+                _finite_or_none(json.loads(json.dumps(dict(state), default=json_default))),
+                separators=(",", ":"),
+                allow_nan=False,
+            ).encode()
+        pub.put(data, encoding=zenoh.Encoding.APPLICATION_JSON)
