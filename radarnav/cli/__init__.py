@@ -20,6 +20,7 @@ from radarnav.cli.conventions import Parser, add_global_options, log_level, vers
 
 #: Sub-command modules under ``radarnav.cli`` (each defines ``register(subparsers)``).
 COMMANDS = ["missions", "map", "roc", "radar", "sim", "run", "replay", "simulate", "evaluate", "health"]
+COMMANDS += ["monitor"]
 
 
 def build_parser() -> argparse.ArgumentParser:
