@@ -68,15 +68,20 @@ class Decision:
     n_evaluated: int
     decision_time_s: float
     explored: bool  # random epsilon move
+    #: best Q per first move over ``action_set(hover)`` (None: inadmissible, pruned or -inf); empty
+    #: for an epsilon move and for the policies without Q values (the baselines)
+    q_moves: tuple[float | None, ...] = ()
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["position_m"] = list(self.position_m)
+        d["q_moves"] = list(self.q_moves)
         return d
 
     @staticmethod
     def from_dict(d: dict[str, Any]) -> Decision:
-        return Decision(**{**d, "position_m": tuple(d["position_m"])})
+        q_moves = tuple(None if v is None else float(v) for v in d.get("q_moves", ()))
+        return Decision(**{**d, "position_m": tuple(d["position_m"]), "q_moves": q_moves})
 
 
 @dataclass(frozen=True)
@@ -180,6 +185,7 @@ class Agent:
         explored = False
         q: float | None = None
         n_eval = 0
+        q_moves: tuple[float | None, ...] = ()
         if len(ok) == 0:
             action = HOVER_INDEX
         else:
@@ -200,6 +206,7 @@ class Agent:
                 )
                 choice = self.policy.choose(inp)
                 action, q, n_eval = choice.action, choice.q, choice.n_evaluated
+                q_moves = choice.q_moves
         decision = Decision(
             step=self.step,
             action=action,
@@ -209,6 +216,7 @@ class Agent:
             n_evaluated=n_eval,
             decision_time_s=time.perf_counter() - t0,
             explored=explored,
+            q_moves=q_moves,
         )
         self._mask, self._pending, self._phase = mask, decision, "move"
         return decision

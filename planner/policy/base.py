@@ -3,7 +3,9 @@ the step counter and the mission's target hypothesis (inside its ``RewardModel``
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +33,8 @@ class Choice:
     action: int  # index into action_set(hover); HOVER_INDEX = stay (hover / no admissible move)
     q: float | None = None
     n_evaluated: int = 0
+    #: best Q per first move over ``action_set(hover)`` (None: inadmissible / pruned); () if none
+    q_moves: tuple[float | None, ...] = ()
 
 
 class Policy(ABC):
@@ -50,4 +54,9 @@ def hover_choice() -> Choice:
     return Choice(HOVER_INDEX, None, 0)
 
 
-__all__ = ["Choice", "Policy", "PolicyInput", "hover_choice"]
+def q_moves_of(q_actions: Sequence[float]) -> tuple[float | None, ...]:
+    """Per-move Q values for a ``Decision``: a non-finite Q (inadmissible or pruned) becomes None."""
+    return tuple(float(v) if math.isfinite(v) else None for v in q_actions)
+
+
+__all__ = ["Choice", "Policy", "PolicyInput", "hover_choice", "q_moves_of"]

@@ -22,7 +22,7 @@ from planner.math.lattice import (
     destination,
     lattice_map,
 )
-from planner.policy.base import Choice, Policy, PolicyInput, hover_choice
+from planner.policy.base import Choice, Policy, PolicyInput, hover_choice, q_moves_of
 from planner.policy.rewards import RewardModel, choose_first_within
 from planner.trajectory import Trajectory
 
@@ -44,7 +44,7 @@ class Greedy(Policy):
             h = self.model.predicted_entropy(lo, [p])
             q[i] = float(self.model.reward(h, h0, self.model.detection_reward([p], occ)[0]))
         best = choose_first_within(q)
-        return Choice(best, float(q[best]), int(inp.mask.sum()))
+        return Choice(best, float(q[best]), int(inp.mask.sum()), q_moves_of(q.tolist()))
 
 
 class RandomPolicy(Policy):

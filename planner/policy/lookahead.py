@@ -41,7 +41,7 @@ import numpy as np
 
 from planner.math.entropy import entropy_of_logodds
 from planner.math.lattice import HOVER_INDEX, action_set, move_admissible
-from planner.policy.base import Choice, Policy, PolicyInput, hover_choice
+from planner.policy.base import Choice, Policy, PolicyInput, hover_choice, q_moves_of
 from planner.policy.rewards import Q_TOL, PositionData, RewardModel, choose_first_within
 from planner.policy.search_tables import DecisionTables
 
@@ -321,4 +321,4 @@ class Lookahead(Policy):
             res = brute_force(self.model, lo, inp.position_m, inp.mask, T, self.gamma, self.hover)
         else:
             res = search(self.model, lo, inp.position_m, inp.mask, T, self.gamma, self.hover, self.prune)
-        return Choice(res.action, res.q, res.n_evaluated)
+        return Choice(res.action, res.q, res.n_evaluated, q_moves_of(res.q_actions))

@@ -363,3 +363,31 @@ def test_a_truncated_horizon_plans_to_the_last_step() -> None:
         agent.apply(d)
         agent.observe(_empty_scan(agent), 0.0)
     assert len(evaluated) == 3 and evaluated[-1] <= evaluated[0]
+
+
+def test_a_planned_decision_carries_its_q_per_move_and_round_trips() -> None:
+    """q_moves: the best Q of each first move in action_set order, None where the mask excludes the
+    move; the chosen move's entry is its q; as_dict/from_dict (JSON) round-trips, and a decision
+    saved before the field existed restores with an empty tuple."""
+    agent = Agent(_mission(steps=4, horizon=2), 0)
+    x0, y0 = agent.position_m
+    blocked = action_set(hover=False).index((1, 0))
+    _believe_occupied(agent, x0 + 1.0, y0)
+    d = agent.decide(np.ones(4, dtype=bool))
+    assert len(d.q_moves) == 4 and d.q_moves[blocked] is None
+    mask = agent.first_move_mask(np.ones(4, dtype=bool))
+    assert [v is not None for v in d.q_moves] == mask.tolist()
+    assert d.q is not None and d.q_moves[d.action] == d.q
+    assert max(v for v in d.q_moves if v is not None) <= d.q + 1e-9
+    back = Decision.from_dict(json.loads(json.dumps(d.as_dict())))
+    assert back == d
+    old = {k: v for k, v in d.as_dict().items() if k != "q_moves"}
+    assert Decision.from_dict(old).q_moves == ()
+    saved = agent.checkpoint()
+    assert Agent.restore(agent.mission, 0, saved)._pending == d
+    del saved["pending"]["q_moves"]
+    assert Agent.restore(agent.mission, 0, saved)._pending == Decision(**{**old, "position_m": d.position_m})
+    greedy = Agent(_mission(steps=4, name="greedy"), 0).decide(np.ones(4, dtype=bool))
+    assert greedy.q_moves[greedy.action] == greedy.q
+    sweep = Agent(_mission(steps=4, name="sweep"), 0).decide(np.ones(4, dtype=bool))
+    assert sweep.q_moves == ()
