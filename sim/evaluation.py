@@ -55,8 +55,19 @@ METRICS: tuple[tuple[str, str, str], ...] = (
     ("detection_rate", "detector decision rate", ".3f"),
     ("collisions", "collisions", ".2f"),
     ("path_length_m", "path length [m]", ".1f"),
-    ("mean_decision_time_s", "decision time [ms]", ".2f"),
+    ("final_detection_correct", "final detector decision correct", ".3f"),
+    ("final_p_present", "final posterior P(target present)", ".3f"),
+    ("final_p_error", "final error probability P_e", ".3f"),
+    ("presence_correct", "presence decision correct (P > 0.5)", ".3f"),
+    ("map_location_error_m", "MAP target location error [m]", ".2f"),
+    ("mean_decision_time_ms", "decision time [ms]", ".2f"),
 )
+#: Aggregated keys the table derives from an episode key by a unit change: key -> (source key, factor).
+DERIVED: dict[str, tuple[str, float]] = {"mean_decision_time_ms": ("mean_decision_time_s", 1e3)}
+#: Aggregated beside ``METRICS``, not shown in results.md (results.json keeps the unit of the key).
+EXTRA_KEYS = ("mean_decision_time_s",)
+#: Per-episode outcomes that are 0 or 1 (a Bernoulli per episode): Wilson's interval of the rate.
+BERNOULLI_METRICS = frozenset({"final_detection_correct", "presence_correct"})
 
 
 @dataclass(frozen=True)
@@ -236,8 +247,9 @@ def run_jobs_ray(
 #: Metrics whose per-episode values lie in [0, 1]: their 95 % interval is the BCa bootstrap,
 #: which stays inside [0, 1]; the others get the Student-t interval (``sim.intervals``).
 BOUNDED_METRICS = frozenset(
-    {"error_rate_observed", "error_rate_all", "final_pd", "mean_pd", "detection_rate"}
-)
+    {"error_rate_observed", "error_rate_all", "final_pd", "mean_pd", "detection_rate", "final_p_present",
+     "final_p_error"}
+)  # fmt: skip
 
 
 def summarise(values: Sequence[float], method: intervals.Method = "t") -> dict[str, Any]:
@@ -245,17 +257,31 @@ def summarise(values: Sequence[float], method: intervals.Method = "t") -> dict[s
     return intervals.summarise(values, method)
 
 
+def _values(rows: Sequence[dict[str, Any]], key: str) -> list[float]:
+    """The per-episode values of ``key`` (a derived key from its source); rows without it (a metric the
+    episode does not have, e.g. the location error in a target-absent world) are left out."""
+    src, factor = DERIVED.get(key, (key, 1.0))
+    return [float(r[src]) * factor for r in rows if r.get(src) is not None]
+
+
 def aggregate(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One entry per (mission, policy) in first-seen order, each metric summarised over seeds."""
+    """One entry per (mission, policy) in first-seen order, each metric summarised over seeds (a
+    metric no episode of the group has is left out of the entry). ``mean_decision_time_s`` is in
+    seconds, ``mean_decision_time_ms`` the same in milliseconds (the table's)."""
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault((r["mission"], r["policy"]), []).append(r)
     out = []
     for (mission, policy), rs in groups.items():
         entry: dict[str, Any] = {"mission": mission, "policy": policy, "seeds": len(rs)}
-        for key, _, _ in METRICS:
-            vals = [r[key] * (1e3 if key == "mean_decision_time_s" else 1.0) for r in rs]
-            entry[key] = summarise(vals, "bootstrap" if key in BOUNDED_METRICS else "t")
+        for key in [k for k, _, _ in METRICS] + list(EXTRA_KEYS):
+            vals = _values(rs, key)
+            if not vals:
+                continue
+            if key in BERNOULLI_METRICS:
+                entry[key] = intervals.summarise_bernoulli(vals)
+            else:
+                entry[key] = summarise(vals, "bootstrap" if key in BOUNDED_METRICS else "t")
         out.append(entry)
     return out
 
@@ -271,8 +297,13 @@ def markdown(table: Sequence[dict[str, Any]], title: str = "Monte-Carlo evaluati
         lines.append("| metric | " + " | ".join(e["policy"] for e in entries) + " |")
         lines.append("|---|" + "---|" * len(entries))
         for key, label, fmt in METRICS:
+            if not any(key in e for e in entries):
+                continue
             cells = []
             for e in entries:
+                if key not in e:
+                    cells.append("–")
+                    continue
                 s = e[key]
                 cells.append(
                     f"{s['mean']:{fmt}} ± {s['std']:{fmt}} [{s['ci95_low']:{fmt}}, {s['ci95_high']:{fmt}}]"
@@ -280,10 +311,13 @@ def markdown(table: Sequence[dict[str, Any]], title: str = "Monte-Carlo evaluati
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
         lines.append("")
     lines.append(
-        "mean ± std [95 % interval of the mean: Student-t; for P_D, error rates and the decision rate, "
-        "which lie in [0, 1], the BCa bootstrap]. Discounted joint reward: "
-        "sum_k gamma^k (w_map r_map(H_k) + w_d P_D(true LOS at p_k)), k = 0..T_M-1, with the realised "
-        "posterior entropy H_k. Map error rate: MAP map vs truth among observed cells / all cells. "
-        "Detector decision rate: fraction of steps with Lambda > xi(P_FA*)."
+        "mean ± std [95 % interval of the mean: Student-t; for P_D, P(present), P_e, error rates and the "
+        "decision rate, which lie in [0, 1], the BCa bootstrap; for the rates of a per-episode outcome "
+        "(a decision correct or not), Wilson's score interval]. Discounted joint reward: "
+        "sum_k gamma^k (w_map r_map(H_k) + w_d D_k), k = 0..T_M-1, with the mission's gamma and reward "
+        "for every policy, the realised posterior entropy H_k and D_k = P_D(true LOS at p_k), or in a "
+        "target-absent world 1 - P_FA (the probability of the correct decision). Map error rate: MAP map "
+        "vs truth among observed cells / all cells. Detector decision rate: fraction of steps with "
+        "Lambda > xi(P_FA*). A cell '–': the policy's episodes do not have the metric."
     )
     return "\n".join(lines) + "\n"

@@ -6,6 +6,12 @@ measure at the point reached by move k: ``WorldSensors.measure(Pose(x, y), measu
 start point is measured first, as step -1 (``measurement_rngs(seed, -1)``). The live radar plugin
 measures with the same function and generators (``planner.random_streams``), so a live flight
 reproduces these episodes.
+
+Scoring (docs/policy-evaluation.md): every policy flown in a mission is scored with the mission's own
+gamma and reward settings (its ``policy`` section), whatever the flown policy's preset plans with, so
+the policies of one mission are compared on one metric. The detection term of step k is P_D with the
+true LOS at p_k (C.3) when the world has a target; in a target-absent world it is the probability of
+the correct decision "no target", 1 - P_FA at the step's threshold xi(P_FA*) (C.6).
 """
 
 from __future__ import annotations
@@ -58,6 +64,8 @@ class EpisodeResult:
     metrics: dict[str, Any] = field(default_factory=dict)
     #: P_D with the true LOS at the start point (C.3): the k = 0 point of the run report's curves
     initial_true_pd: float | None = None
+    #: the agent's target belief at the end (``planner.math.target_belief.TargetBelief``), if it keeps one
+    target_belief: Any = None
 
     @property
     def steps(self) -> list[dict[str, Any]]:
@@ -80,6 +88,8 @@ def policy_config(
     if isinstance(spec, PolicyConfig):
         return spec
     name, _, arg = spec.partition(":")
+    if name == "lookahead" and arg:
+        return lookahead_spec(mission, spec, arg)
     if name not in POLICY_NAMES:
         raise ConfigError(
             f"policy = {spec!r}: not one of {list(POLICY_NAMES)} (fixed takes fixed:TRAJECTORY)"
@@ -93,6 +103,31 @@ def policy_config(
     elif arg:
         raise ConfigError(f"policy = {spec!r}: only fixed takes an argument")
     return mission.policy.model_copy(update=update)
+
+
+#: ``lookahead:PRESET``: the presets of ``planner.policy.config.lookahead_preset``.
+LOOKAHEAD_PRESETS = ("default", "paper")
+
+
+def lookahead_spec(mission: Mission, spec: str, preset: str) -> PolicyConfig:
+    """``lookahead:default`` (the new planner) or ``lookahead:paper`` (the paper-literal look-ahead),
+    with the mission's epsilon schedule and hover action kept."""
+    if preset not in LOOKAHEAD_PRESETS:
+        raise ConfigError(f"policy = {spec!r}: lookahead takes one of {list(LOOKAHEAD_PRESETS)}")
+    from planner.policy import config
+
+    make = getattr(config, "lookahead_preset", None)
+    if make is None:
+        raise ConfigError(f"policy = {spec!r}: this planner has no look-ahead presets")
+    cfg: PolicyConfig = make(preset, epsilon=mission.policy.epsilon, hover=mission.policy.hover)
+    return cfg
+
+
+def policy_label(spec: str | PolicyConfig | None, cfg: PolicyConfig) -> str:
+    """The policy's name in results: the spec for a preset (``lookahead:paper``), else ``cfg.label``."""
+    if isinstance(spec, str) and spec.startswith("lookahead:"):
+        return spec
+    return cfg.label
 
 
 _SENSORS: OrderedDict[tuple[str, str], WorldSensors] = OrderedDict()
@@ -133,6 +168,7 @@ def run_episode(
     """Fly ``mission`` in ``world`` with ``seed`` (and optionally another policy)."""
     check_world(mission, world, mission.name)
     cfg = policy_config(mission, policy_override)
+    scoring = mission.policy  # the scenario's gamma and reward: the metric of every policy
     if cfg != mission.policy:
         mission = mission.model_copy(update={"policy": cfg})
     sensors = _sensors(world, mission.radar)
@@ -173,31 +209,78 @@ def run_episode(
         records.append({**rec.as_dict(), **truth_fields(m.detection), "collision": bool(collision)})
     result = EpisodeResult(
         mission=mission.name,
-        policy=cfg.label,
+        policy=policy_label(policy_override, cfg),
         seed=int(seed),
         start_m=mission.start_m,
         records=records,
         belief=agent.belief,
         truth=truth,
         target_m=None if world.target is None else (world.target.x_m, world.target.y_m),
-        gamma=cfg.gamma,
+        gamma=scoring.gamma,
         initial_true_pd=float(
             detection_probability(sensors.noncentrality(*mission.start_m)[0], xi, lb.n_samples)
         ),
     )
-    result.metrics = episode_metrics(result, agent)
+    result.target_belief = getattr(agent, "target_belief", None)
+    result.metrics = episode_metrics(result, agent, scoring)
     return result
 
 
-def episode_metrics(result: EpisodeResult, agent: Agent) -> dict[str, Any]:
+def scored_map_rewards(records: list[dict[str, Any]], agent: Agent, scoring: PolicyConfig) -> list[float]:
+    """r_map(H_k) of every step (k >= 0) under the scoring reward mode (the mission's): the records'
+    own values when the flown policy used the same reward, else recomputed from the realised H_k."""
+    if scoring.reward == agent.mission.policy.reward:
+        return [float(r["reward_map"]) for r in records if r["step"] >= 0]
+    from planner.mission_policy import reward_model
+
+    model = reward_model(agent.mission.model_copy(update={"policy": scoring}))
+    out, h_prev = [], model.h_ref  # the prior b = 0.5: H = N ln 2 (D.2)
+    for r in records:
+        h = float(r["entropy_nats"])
+        if r["step"] >= 0:
+            out.append(float(model.r_map(h, h_prev)))
+        h_prev = h
+    return out
+
+
+def belief_metrics(steps: list[dict[str, Any]], target_m: tuple[float, float] | None) -> dict[str, Any]:
+    """The planner's presence/location belief at the end, when its records carry it: posterior
+    P(present), the error probability P_e, the MAP location error against the truth (None without a
+    target or a MAP location) and whether the presence decision P(present) > 0.5 is right."""
+    last = steps[-1] if steps else {}
+    if last.get("p_present") is None:
+        return {}
+    p = float(last["p_present"])
+    loc = last.get("target_map_m")
+    err = None if target_m is None or loc is None else math.dist(target_m, (float(loc[0]), float(loc[1])))
+    std = last.get("target_std_m")
+    return {
+        "final_p_present": p,
+        "final_p_error": None if last.get("p_error") is None else float(last["p_error"]),
+        "map_location_error_m": err,
+        "target_std_m": None if std is None else float(std),
+        "presence_correct": bool((p > 0.5) == (target_m is not None)),
+    }
+
+
+def episode_metrics(
+    result: EpisodeResult, agent: Agent, scoring: PolicyConfig | None = None
+) -> dict[str, Any]:
+    """The episode's metrics; the joint reward with ``scoring``'s gamma and reward (default: the
+    agent's mission policy; ``run_episode`` passes the scenario's, see the module docstring)."""
+    scoring = scoring or agent.mission.policy
     steps = result.steps
-    w = agent.mission.policy.reward
+    w = scoring.reward
     m = MapMetrics.of(result.belief, result.truth)
     pts = [result.start_m, *result.positions_m]
     path = sum(math.dist(a, b) for a, b in zip(pts[:-1], pts[1:], strict=True))
-    joint = [w.w_map * r["reward_map"] + w.w_d * r["true_pd"] for r in steps]
-    disc = sum(result.gamma**k * v for k, v in enumerate(joint))
+    present = result.target_m is not None
+    detect = [r["true_pd"] if present else 1.0 - r["true_pd"] for r in steps]
+    r_map = scored_map_rewards(result.records, agent, scoring)
+    joint = [w.w_map * rm + w.w_d * d for rm, d in zip(r_map, detect, strict=True)]
+    disc = sum(scoring.gamma**k * v for k, v in enumerate(joint))
     times = [r["decision_time_s"] for r in steps]
+    last_detected = bool(steps[-1]["detected"]) if steps else False
     return {
         "steps": len(steps),
         "final_position_m": list(pts[-1]),
@@ -217,4 +300,7 @@ def episode_metrics(result: EpisodeResult, agent: Agent) -> dict[str, Any]:
         "max_decision_time_s": float(np.max(times)) if times else 0.0,
         "discounted_reward": float(disc),
         "mean_reward": float(np.mean(joint)) if joint else float("nan"),
+        "target_present": present,
+        "final_detection_correct": bool(last_detected == present),
+        **belief_metrics(steps, result.target_m),
     }

@@ -172,14 +172,33 @@ def trajectory_figure(
     positions_m: Sequence[tuple[float, float]],
     target_m: tuple[float, float] | None,
     title: str,
+    target_belief: Any = None,
 ) -> Figure:
-    """The paper's Figs. 6-7: trajectory over the final belief map, target, start and end marked."""
-    fig = new_figure(TRAJECTORY_SIZE_IN)
+    """The paper's Figs. 6-7: trajectory over the final belief map, target, start and end marked; with
+    ``target_belief`` (``points_m``, ``weights``, ``p_present``, ``map_location_m()``) its location
+    posterior beside the map (``draw_target_belief``)."""
+    if target_belief is None:
+        fig = new_figure(TRAJECTORY_SIZE_IN)
+    else:
+        fig = new_figure((TRAJECTORY_SIZE_IN[0] * 2, TRAJECTORY_SIZE_IN[1]))
     with matplotlib.rc_context(_RC):
-        ax = fig.subplots()
+        if target_belief is None:
+            ax = fig.subplots()
+        else:
+            ax, tax = fig.subplots(1, 2, sharex=True, sharey=True)
         im = draw_belief(ax, grid, belief, title)
         draw_path(ax, start_m, positions_m, target_m, number_moves=True)
         probability_colorbar(fig, im, ax)
+        if target_belief is not None:
+            loc = target_belief.map_location_m()
+            map_m = None if loc is None else (float(loc[0]), float(loc[1]))
+            tim = draw_target_belief(
+                tax, grid, target_belief.points_m, target_belief.weights, float(target_belief.p_present),
+                map_m, target_m,
+            )  # fmt: skip
+            cb = fig.colorbar(tim, ax=tax, shrink=0.85, pad=0.02)
+            cb.set_label("P(target in cell | present)")
+            tax.legend(loc="upper left", fontsize=6, framealpha=0.7)
         _legend_below(fig, ax)
     return fig
 
@@ -217,6 +236,37 @@ def curves_figure(
     return fig
 
 
+def draw_target_belief(
+    ax: Axes,
+    grid: Grid,
+    points_m: np.ndarray,
+    weights: np.ndarray,
+    p_present: float,
+    map_m: tuple[float, float] | None,
+    target_m: tuple[float, float] | None = None,
+) -> AxesImage:
+    """The target-location posterior P(target at cell | present) as a heat map on the mapping grid
+    (each hypothesis point's weight in its cell), the MAP location marked, P(present) in the title."""
+    pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
+    w = np.asarray(weights, dtype=float).ravel()
+    heat = np.zeros(grid.shape)
+    ix = np.clip(np.rint((pts[:, 0] - grid.x_min_m) / grid.cell_m).astype(int), 0, grid.nx - 1)
+    iy = np.clip(np.rint((pts[:, 1] - grid.y_min_m) / grid.cell_m).astype(int), 0, grid.ny - 1)
+    np.add.at(heat, (ix, iy), w)
+    total = heat.sum()
+    heat = heat / total if total > 0 else heat
+    vmax = float(heat.max()) if heat.max() > 0 else 1.0
+    im = ax.imshow(heat.T, origin="lower", extent=_extent(grid), cmap="magma", vmin=0.0, vmax=vmax)
+    if map_m is not None:
+        ax.plot(*map_m, "X", color="tab:cyan", ms=10, mec="black", mew=0.6, label="MAP target location")
+    if target_m is not None:
+        ax.plot(*target_m, "*", color="tab:red", ms=14, mec="black", mew=0.6, label="target")
+    ax.set_xlabel("x [m] (north)")
+    ax.set_title(f"target-location posterior, P(present) = {p_present:.3f}")
+    ax.set_aspect("equal")
+    return im
+
+
 def evaluation_size_in(n_missions: int, n_metrics: int, n_policies: int) -> tuple[float, float]:
     """Size of the comparison figure in inches: a row of panels per mission, a column per metric."""
     return (max(9.0, 1.0 + n_metrics * (1.2 + 0.45 * n_policies)), 0.9 + 2.6 * n_missions)
@@ -234,33 +284,69 @@ def policy_label(spec: str, width: int = 18) -> str:
     return "\n".join(line if len(line) <= width else line[: width - 1] + "\u2026" for line in lines)
 
 
+#: The paired panels of the comparison figure: (key of a ``sim.comparison`` entry, title, reference line).
+PAIRED_PANELS: tuple[tuple[str, str, float], ...] = (
+    ("reward_difference", "Δ reward vs best baseline (paired)", 0.0),
+    ("entropy_ratio", "H / H of best baseline (≤ 1.05)", 1.05),
+)
+
+
+def _draw_paired(ax: Axes, entries: Sequence[Mapping[str, Any]], key: str, title: str, ref: float,
+                 colour: Mapping[str, str]) -> None:  # fmt: skip
+    """One paired panel: per look-ahead the mean with its 95 % interval, the claim's line dashed."""
+    x = np.arange(len(entries))
+    for i, e in enumerate(entries):
+        s = e[key]
+        err = [[s["mean"] - s["ci95_low"]], [s["ci95_high"] - s["mean"]]]
+        ax.errorbar(x[i], s["mean"], yerr=err, fmt="s", color=colour.get(str(e["policy"]), "k"), capsize=4)
+    ax.axhline(ref, color="black", lw=0.8, ls="--")
+    base = "reward_baseline" if key == "reward_difference" else "entropy_baseline"
+    labels = [f"{policy_label(str(e['policy']))}\nvs {e[base]}" for e in entries]
+    ax.set_xticks(x, labels, rotation=30, ha="right")
+    ax.set_xlim(-0.6, len(entries) - 0.4)
+    ax.set_title(title)
+    ax.grid(True, axis="y", alpha=0.3)
+
+
 def evaluation_figure(
     table: Sequence[Mapping[str, Any]],
     metrics: Sequence[tuple[str, str, tuple[float, float] | None]],
     title: str,
     note: str = "",
+    paired: Sequence[Mapping[str, Any]] = (),
 ) -> Figure:
     """Per mission (a row of panels, titled with the mission and its seed count) and metric (a
-    column): each policy's mean with its 95 % interval, a policy in the same colour in every panel.
+    column): each policy's mean with its 95 % interval, a policy in the same colour in every panel;
+    with ``paired`` (``sim.comparison.compare`` entries) two more columns, the look-ahead's paired
+    reward difference and entropy ratio against the best baseline (``PAIRED_PANELS``).
 
     ``table`` holds ``sim.evaluation.aggregate`` entries (``mission``, ``policy``, and per metric key
     ``mean``, ``ci95_low``, ``ci95_high``); ``metrics`` names (key, axis label, y limits or None).
     """
+    by_mission: dict[str, list[Mapping[str, Any]]] = {}
+    for comp in paired:
+        by_mission.setdefault(str(comp["mission"]), []).append(comp)
     missions: dict[str, list[Mapping[str, Any]]] = {}
     for e in table:
         missions.setdefault(str(e["mission"]), []).append(e)
     colour = {p: f"C{i % 10}" for i, p in enumerate(dict.fromkeys(str(e["policy"]) for e in table))}
     n_rows, n_cols = max(1, len(missions)), max(1, len(metrics))
+    n_extra = len(PAIRED_PANELS) if by_mission else 0
     n_pol = max((len(v) for v in missions.values()), default=1)
-    fig = new_figure(evaluation_size_in(n_rows, n_cols, n_pol))
+    fig = new_figure(evaluation_size_in(n_rows, n_cols + n_extra, n_pol))
     with matplotlib.rc_context(_RC):
         rows = np.atleast_1d(fig.subfigures(n_rows, 1, squeeze=False).ravel())
         for row, (mission, entries) in zip(rows, missions.items(), strict=False):
             row.suptitle(f"{mission} ({entries[0].get('seeds', '?')} seeds)", fontweight="bold")
             names = [str(e["policy"]) for e in entries]
             x = np.arange(len(entries))
-            panels = row.subplots(1, n_cols, squeeze=False)[0]
-            for c, (ax, (key, label, ylim)) in enumerate(zip(panels, metrics, strict=True)):
+            panels = row.subplots(1, n_cols + n_extra, squeeze=False)[0]
+            for ax, (key, label, ref) in zip(panels[n_cols:], PAIRED_PANELS, strict=False):
+                if mission in by_mission:
+                    _draw_paired(ax, by_mission[mission], key, label, ref, colour)
+                else:
+                    ax.set_axis_off()
+            for c, (ax, (key, label, ylim)) in enumerate(zip(panels[:n_cols], metrics, strict=True)):
                 mean = np.array([e[key]["mean"] for e in entries], dtype=float)
                 low = np.array([e[key]["ci95_low"] for e in entries], dtype=float)
                 high = np.array([e[key]["ci95_high"] for e in entries], dtype=float)

@@ -5,7 +5,9 @@ run adds: the truth offline, hop and wall time live), ``summary.json`` (``summar
 ``trajectory.<format>`` (trajectory over the final belief, the paper's Figs. 6-7) and
 ``curves.<format>`` (entropy and P_D per decision step k, the initial state at k = 0 first: the step -1
 record of an initial scan, else the prior belief b = 0.5 at the start point; ``initial_state``), in
-the format and dpi of ``FigureOutput`` (``--format``, ``--dpi``; PNG at 200 dpi by default). The live
+the format and dpi of ``FigureOutput`` (``--format``, ``--dpi``; PNG at 200 dpi by default). With the
+planner's target belief (``write_report``'s ``target_belief``) the trajectory figure shows its
+location posterior beside the map and the summary its last P(present), P_e and MAP location. The live
 daemon appends ``steps.jsonl`` line by line as it flies.
 
 Every file is written atomically (``planner.atomic_files``): a reader finds the previous version or
@@ -54,7 +56,24 @@ def summarise(
         "n_observed": int(belief.observed.sum()),
         "detections": sum(1 for r in steps if r["detected"]),
         "final_planned_pd": steps[-1]["planned_pd"] if steps else None,
+        **belief_summary(steps),
     }
+
+
+#: The planner's target-belief fields of a step record (when it keeps a target belief) and their
+#: summary keys: posterior P(present), the error probability P_e, the MAP location and its spread.
+BELIEF_FIELDS = (
+    ("p_present", "final_p_present"),
+    ("p_error", "final_p_error"),
+    ("target_map_m", "final_target_map_m"),
+    ("target_std_m", "final_target_std_m"),
+)
+
+
+def belief_summary(steps: Sequence[Record]) -> dict[str, Any]:
+    """The last step's target-belief fields (``BELIEF_FIELDS``); empty if the records have none."""
+    last = steps[-1] if steps else {}
+    return {key: last[name] for name, key in BELIEF_FIELDS if name in last}
 
 
 def write_report(
@@ -66,10 +85,12 @@ def write_report(
     extra: Mapping[str, Any],
     figures: FigureOutput | None = None,
     initial_true_pd: float | None = None,
+    target_belief: Any = None,
 ) -> dict[str, Any]:
     """Write ``summary.json`` (``summarise`` updated by the run's ``extra`` keys) and the two figures
     (``figures``: format and dpi; ``initial_true_pd``: P_D with the true LOS at the start point, known
-    offline, for the k = 0 point of the curves when there is no initial scan)."""
+    offline, for the k = 0 point of the curves when there is no initial scan; ``target_belief``: the
+    agent's ``TargetBelief`` at the end, drawn beside the map)."""
     figures = figures or FigureOutput()
     summary = {**summarise(mission, seed, records, belief), **extra}
     atomic_files.write_text(run_dir / SUMMARY_FILE, json.dumps(summary, indent=2) + "\n")
@@ -77,7 +98,9 @@ def write_report(
     target = summary["target_m"]
     target_m = None if target is None else (float(target[0]), float(target[1]))
     trajectory = [(float(x), float(y)) for x, y in summary["trajectory_m"]]
-    traj_fig = trajectory_figure(mission.grid, belief.belief, mission.start_m, trajectory, target_m, title)
+    traj_fig = trajectory_figure(
+        mission.grid, belief.belief, mission.start_m, trajectory, target_m, title, target_belief
+    )
     figures.save(traj_fig, run_dir, "trajectory")
     if records:
         curves_fig = curves_figure(**curve_series(mission, records, initial_true_pd), title=title)

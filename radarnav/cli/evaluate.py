@@ -4,9 +4,10 @@ Runs every mission x policy x seed episode offline on all cores (processes, or R
 ``--backend ray``) with a progress bar and writes
 ``results.json`` (per-episode summaries and the aggregate), ``results.md`` (mean ± std and
 95 % CI per mission x policy of final entropy, map error rates, final and mean P_D, detector decision
-rate, collisions, path length, decision time and the discounted joint reward) and the comparison
-figure ``evaluation.png`` (``--format``: mean reward, final entropy and mean P_D with 95 % intervals, per
-mission and policy). A policy is a built-in
+rate, collisions, path length, decision time and the discounted joint reward, then the paired
+comparison of each look-ahead with the best baseline, ``sim.comparison``) and the comparison figure
+``evaluation.png`` (``--format``: mean reward, final entropy and mean P_D with 95 % intervals, per
+mission and policy, and the paired differences of the look-ahead). A policy is a built-in
 name or a plug-in ``module:callable`` / ``file.py:callable`` mapping the Gymnasium observation to an
 action (docs/gym.md).
 """
@@ -36,6 +37,7 @@ from radarnav.cli.common import (
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from sim import comparison
     from sim.evaluation import aggregate, check_jobs, is_plugin, jobs_for, markdown, plugin_spec, run_jobs
 
     policies = [p.strip() for p in args.policies.split(",") if p.strip()]
@@ -58,6 +60,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         rows = run_jobs(jobs, workers, bar.update, backend=args.backend, address=args.address)
     elapsed = time.perf_counter() - t0
     table = aggregate(rows)
+    paired = comparison.compare(rows)
     out = make_out_dir(args.out)
     write_json(
         out / "results.json",
@@ -70,11 +73,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             "elapsed_s": elapsed,
             "episodes_per_minute": 60.0 * len(jobs) / elapsed if elapsed > 0 else None,
             "aggregate": table,
+            "comparisons": paired,
             "episodes": rows,
         },
     )
-    atomic_files.write_text(out / "results.md", markdown(table))
-    write_figure(args, out, table)
+    atomic_files.write_text(out / "results.md", markdown(table) + "\n" + comparison.markdown(paired))
+    write_figure(args, out, table, paired)
     where = f"on {workers} processes"
     if args.backend == "ray" and args.address:
         where = f"as Ray tasks on the cluster at {args.address}"
@@ -95,9 +99,16 @@ FIGURE_METRICS: tuple[tuple[str, str, tuple[float, float] | None], ...] = (
 )
 
 
-def write_figure(args: argparse.Namespace, out: Path, table: list[dict[str, Any]]) -> Path:
+def write_figure(
+    args: argparse.Namespace,
+    out: Path,
+    table: list[dict[str, Any]],
+    paired: list[dict[str, Any]] | None = None,
+) -> Path:
     """``evaluation.<format>`` beside results.md: per mission and policy the mean discounted joint
-    reward, final map entropy and mean P_D with their 95 % intervals (``sim.intervals``)."""
+    reward, final map entropy and mean P_D with their 95 % intervals (``sim.intervals``), and with
+    ``paired`` (``sim.comparison.compare``) the look-ahead's paired reward difference and entropy ratio
+    against the best baseline."""
     from planner.report.plots import evaluation_figure
 
     last = args.seed0 + args.seeds - 1
@@ -107,9 +118,11 @@ def write_figure(args: argparse.Namespace, out: Path, table: list[dict[str, Any]
     )
     note = (
         "points: mean over seeds; bars: 95 % interval of the mean (Student-t for reward and entropy, "
-        "BCa bootstrap for P_D, which stays in [0, 1])"
+        "BCa bootstrap for P_D, which stays in [0, 1]); paired panels: look-ahead - best baseline per seed "
+        "(Student-t), entropy ratio (paired BCa bootstrap)"
     )
-    return figure_output(args).save(evaluation_figure(table, FIGURE_METRICS, title, note), out, "evaluation")
+    fig = evaluation_figure(table, FIGURE_METRICS, title, note, paired or [])
+    return figure_output(args).save(fig, out, "evaluation")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -118,8 +131,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--policies",
         default="lookahead,greedy,sweep,random,frontier",
-        help="comma-separated: lookahead, greedy, sweep, random, frontier, fixed:T1 ..., or a plug-in "
-        "module:callable / file.py:callable (observation -> action, docs/gym.md)",
+        help="comma-separated: lookahead (the mission's), lookahead:default (the belief-aware planner), "
+        "lookahead:paper (the paper-literal look-ahead), greedy, sweep, random, frontier, fixed:T1 ..., "
+        "or a plug-in module:callable / file.py:callable (observation -> action, docs/gym.md)",
     )
     p.add_argument(
         "--backend",
