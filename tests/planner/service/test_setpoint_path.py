@@ -8,7 +8,8 @@
   point of the guarded setpoint (docs/interfaces.md §1) and does not burst after a stall.
 
 The two daemon tests fly the in-process daemon against the bundled vehicle (real UDP and Zenoh,
-tests/planner/service/test_daemon_in_process.py). Their fakes stand for faults the real parts cannot
+tests/planner/service/test_daemon_in_process.py) at 20x vehicle speed, as the short flights of
+tests/planner/service/test_daemon_guard.py. Their fakes stand for faults the real parts cannot
 produce on demand and are named so: ``slow_planning`` (a planner that takes 300 ms) and
 ``defective_agent`` (an agent whose decision breaks the move rule, which the real agent never does).
 """
@@ -25,10 +26,12 @@ import numpy as np
 import pytest
 import yaml
 
+import tests.planner.service.test_daemon_in_process as in_process
 from planner.agent import Agent, Decision
 from planner.safety import SafeSetpoint
 from planner.service.setpoints import SetpointStreamer
 from tests.live_helpers import DEFAULT, exact_copy
+from tests.planner.service.test_daemon_guard import FAST_SPEEDUP
 from tests.planner.service.test_daemon_in_process import fly, tlog
 
 pytestmark = pytest.mark.timeout(180)
@@ -58,6 +61,7 @@ def test_the_stream_holds_its_rate_while_planning_blocks_for_300_ms(
         return d
 
     monkeypatch.setattr(Agent, "decide", slow_planning)
+    monkeypatch.setattr(in_process, "SPEEDUP", FAST_SPEEDUP)  # planning blocks in wall time all the same
     f = asyncio.run(fly(_short_mission(tmp_path, 4), 0, tmp_path / "run"))
     assert f.result.status == "completed" and f.result.steps_done == 4, f.result
     assert len(blocks) == 4
@@ -100,6 +104,7 @@ def test_a_decision_the_guard_refuses_never_reaches_the_tlog(
 
     monkeypatch.setattr(Agent, "decide", defective_agent_decide)
     monkeypatch.setattr(Agent, "apply", defective_agent_apply)
+    monkeypatch.setattr(in_process, "SPEEDUP", FAST_SPEEDUP)
     f = asyncio.run(fly(_short_mission(tmp_path, 3), 0, tmp_path / "run"))
     assert rogue, "the defective decision was never made"
     assert f.result.status != "completed", f.result
