@@ -17,13 +17,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from planner.run_files import STEPS_FILE, SUMMARY_FILE
+from planner.run_files import PLANNER_STATE_FILE, STEPS_FILE, SUMMARY_FILE
 from planner.validation import ConfigError
 from radarnav.monitor.messages import FORMAT, VERSION, BadMessage
 from radarnav.monitor.store import StateStore
 
-#: The live daemon's record of every state message it published (planner/run_files.py names it too).
-STATE_FILE = "planner_state.jsonl"
+#: The live daemon's record of every state message it published.
+STATE_FILE = PLANNER_STATE_FILE
 #: Replay time of one step of a ``steps.jsonl`` replay at speed 1.
 STEP_PERIOD_S = 1.0
 #: Longest pause between two recorded messages at speed 1 (a long hold is not replayed in full).

@@ -201,7 +201,7 @@ function renderDetection(el, s) {
   if (t.map_m) parts.push("MAP (" + fmt(t.map_m[0], 1) + ", " + fmt(t.map_m[1], 1) + ") m" +
                           (t.std_m === null || t.std_m === undefined ? "" : " ± " + fmt(t.std_m, 2) + " m"));
   if (t.p_error !== null && t.p_error !== undefined) parts.push("P_e = " + fmt(t.p_error, 3));
-  $(el, ".tgt").textContent = parts.join(" · ");
+  $(el, ".target-info").textContent = parts.join(" · ");
 }
 
 // ---- canvas helpers --------------------------------------------------------------------------
