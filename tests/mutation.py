@@ -30,6 +30,14 @@ from typing import Any
 
 from tests.paths import REPO_ROOT
 
+#: mutmut's wall-clock limit per mutant is (the tests' time in its clean run + CONSTANT) * MULTIPLIER
+#: (mutmut's defaults, 1 s and 15, let a mutant that stops the setpoint stream hang a minute). A
+#: mutant past the limit counts as killed (``timeout``): a test that waits for a stream or a step
+#: does not end when the mutant stops it. 3x the clean run plus 5 s leaves a test slowed by a shared
+#: machine its time, and no honest run near the limit was seen (docs/testing.md).
+TIMEOUT_MULTIPLIER = 3.0
+TIMEOUT_CONSTANT_S = 5.0
+
 #: What the scratch copy holds: the packages (every one is copied, so imports resolve; only the
 #: module under test is mutated), the tests and the data files the tests read.
 COPIED = ("planner", "sim", "radarnav", "tests", "missions", "docs", "pyproject.toml", "README.md")
@@ -153,14 +161,21 @@ MODULES: tuple[Module, ...] = (
         ),
     ),
     Module("sim/vehicle/offboard.py", ("tests/sim/vehicle/test_offboard_entry.py",)),
+    Module("planner/service/arrival.py", ("tests/planner/service/test_arrival.py",)),
     Module(
         "planner/service/daemon.py",
+        # short flights (2-4 steps at 20x vehicle speed, a few seconds each), not the 13-step mission
         (
-            "tests/planner/service/test_setpoint_path.py",
-            "tests/planner/service/test_daemon_in_process.py::"
-            "test_mission_in_one_loop_completes_on_the_lattice_equal_to_offline",
+            "tests/planner/service/test_daemon_guard.py",
+            *(
+                f"tests/planner/service/test_setpoint_path.py::{name}"
+                for name in (
+                    "test_the_stream_holds_its_rate_while_planning_blocks_for_300_ms",
+                    "test_a_decision_the_guard_refuses_never_reaches_the_tlog",
+                )
+            ),
         ),
-        # the setpoint path: guard, decide off the loop, stream, arrival
+        # the setpoint path: guard, decide off the loop, stream, arrival (its rule is arrival.py's)
         ("MissionDaemon._guard", "MissionDaemon._fly", "MissionDaemon._arrived"),
     ),
 )
@@ -199,6 +214,8 @@ def _scratch(module: Module, root: Path) -> Path:
         # Zenoh and asyncio do not survive a fork of a process that ran them: fork from a clean server.
         'process_isolation = "forkserver"\n'
         "use_git_change_detection = false\n"
+        f"timeout_multiplier = {TIMEOUT_MULTIPLIER}\n"
+        f"timeout_constant = {TIMEOUT_CONSTANT_S}\n"
     )
     cfg.write_text(text, encoding="utf-8")
     return work
