@@ -54,13 +54,15 @@ FINAL_PHASES = {"completed": "done", "aborted": "aborted", "refused": "refused",
 
 
 def setpoint_rate_hz(streamer: SetpointStreamer, now: float | None = None) -> float | None:
-    """Setpoints per second over the last ``RATE_WINDOW_S`` (None while the stream is not running)."""
+    """Setpoints per second over the last ``RATE_WINDOW_S``: the intervals since the first send in
+    the window (None while the stream is not running)."""
     if not streamer.running:
         return None
     now = time.monotonic() if now is None else now
     times = streamer.send_times
-    recent = len(times) - bisect.bisect_left(times, now - RATE_WINDOW_S)
-    return recent / RATE_WINDOW_S
+    first = bisect.bisect_left(times, now - RATE_WINDOW_S)
+    n = len(times) - first
+    return 0.0 if n < 2 else (n - 1) / (now - times[first])  # a stream that stopped sending: falls
 
 
 class StatePublisher:
