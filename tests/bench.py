@@ -15,6 +15,7 @@ SECTIONS = [
     "bench_load",
     "bench_evaluation",
     "bench_scan_trust",
+    "bench_state",
 ]
 
 
