@@ -16,7 +16,7 @@ radar's noise floor and detector statistics outside their physical range are ref
   20 dB margin over the link budget the planner assumes (the real beacon may be stronger than
   assumed). Default link (N_s = 200): 89.8 <= Lambda <= 8.0e6; ``1e300`` and ``0`` are refused.
 
-Pure: scipy and numpy, no I/O.
+Pure: numpy and the tails of planner.math.tails (scipy.special), no I/O.
 """
 
 from __future__ import annotations
@@ -26,8 +26,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
+from planner.math import tails
 from planner.math.detector import LinkBudget
 from planner.math.radar import RadarConfig
 from planner.protocol.scan import ScanMessage
@@ -41,17 +41,17 @@ LINK_MARGIN_DB = 20.0
 
 def energy_floor_fraction(n_pulses: int, tail_p: float = TAIL_P) -> float:
     """The noise-floor tolerance as a fraction of E_n: min of the Gaussian and chi^2 lower quantiles."""
-    z = float(stats.norm.isf(tail_p))
+    z = float(tails.norm_isf(tail_p))
     gauss = 1.0 - z / math.sqrt(n_pulses)
-    exact = float(stats.chi2.ppf(tail_p, 2 * n_pulses)) / (2 * n_pulses)
+    exact = float(tails.chi2_ppf(tail_p, 2 * n_pulses)) / (2 * n_pulses)
     return max(0.0, min(gauss, exact))
 
 
 @functools.lru_cache(maxsize=32)
 def statistic_range(n_samples: int, lambda_max: float, tail_p: float = TAIL_P) -> tuple[float, float]:
     """[lo, hi] of a plausible Lambda with N_s = ``n_samples`` and noncentrality at most ``lambda_max``."""
-    lo = float(stats.chi2.ppf(tail_p, n_samples))
-    hi = float(stats.ncx2.isf(tail_p, n_samples, lambda_max * 10.0 ** (LINK_MARGIN_DB / 10.0)))
+    lo = float(tails.chi2_ppf(tail_p, n_samples))
+    hi = float(tails.ncx2_isf(tail_p, n_samples, lambda_max * 10.0 ** (LINK_MARGIN_DB / 10.0)))
     return lo, hi
 
 
