@@ -24,6 +24,7 @@ from planner.protocol.planner_state import (
     encode_state,
     quantise,
 )
+from tests.paths import REPO_ROOT
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -201,3 +202,13 @@ def test_a_sender_cannot_encode_what_a_consumer_refuses() -> None:
         encode_state(build_state(fields(), np.zeros((3, 3)), 1.0))
     with pytest.raises(ValueError, match="logodds has a non-finite value"):
         encode_state(build_state(fields(1, 1), np.full((1, 1), math.nan), 1.0))
+
+
+def test_the_documented_example_decodes_as_described() -> None:
+    text = (REPO_ROOT / "docs" / "planner-state-format.md").read_text()
+    example = text.split("```json\n", 1)[1].split("\n```", 1)[0]
+    d = decode_state(example.encode())
+    assert encode_state(d) == example.encode()  # exactly as encoded
+    levels = np.rint(d.logodds * 127 / d.clamp).astype(int)
+    assert levels.tolist() == [[0, 0, -22, -63], [0, 46, 127, -127], [0, 0, 6, 0]]
+    assert belief_probabilities(d)[1, 2] == pytest.approx(0.999)
