@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import os
 import tempfile
 from pathlib import Path
@@ -13,6 +14,7 @@ from pathlib import Path
 from planner.validation import ConfigError
 from radarnav.bundled_sim import bundled_sim
 from radarnav.cli.common import add_figure_args, make_out_dir, out_dir, seed, speedup
+from radarnav.cli.monitor import DEFAULT_HTTP, http_address
 from radarnav.cli.sim import add_noise_arg
 
 
@@ -35,7 +37,13 @@ def cmd_replay(args: argparse.Namespace) -> int:
     key_file = write_key_file(Path(key_dir.name) / "scan.key")
     extra += ["--scan-key", str(key_file)]
     pair = bundled_sim(args.mission, Path(world), args.seed, args.speedup, sim_log, extra, args.noise)
-    with key_dir, pair as sim:
+    with key_dir, pair as sim, contextlib.ExitStack() as monitor:
+        if args.monitor is not None:  # the live page, subscribed to the same router as the daemon
+            from radarnav.monitor.child import monitor_child
+
+            url = monitor.enter_context(monitor_child(sim.zenoh, *args.monitor))
+            print(f"monitor: {url} (stops with the replay; `radarnav monitor --replay {out}` plays it back)",
+                  flush=True)  # fmt: skip
         run_args = argparse.Namespace(
             mission=args.mission, mavlink=sim.mavlink, target_system=1, signing_key=None, seed=args.seed,
             out=out, zenoh_connect=[sim.zenoh], zenoh_listen=[], zenoh_mode="client", zenoh_config=None,
@@ -60,4 +68,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", type=out_dir, required=True, help="report directory (created)")
     add_figure_args(p)
+    p.add_argument(
+        "--monitor",
+        nargs="?",
+        type=http_address,
+        const=DEFAULT_HTTP,
+        default=None,
+        metavar="HOST:PORT",
+        help=f"also start the live page (radarnav monitor) on HOST:PORT, {DEFAULT_HTTP} if none given "
+        "(default: no page)",
+    )
     p.set_defaults(func=cmd_replay)

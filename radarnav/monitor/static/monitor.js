@@ -146,8 +146,10 @@ function renderLink(veh) {
            age === null ? "" : stale ? (done ? "warn" : "bad") : "ok",
            "no state for " + staleS + " s shows red (amber once the mission has ended)");
   const hb = link.heartbeat_age_s;
+  // once the state is stale its link values are old: red in flight, grey after the mission's end
+  const old = stale ? (done ? "" : "bad") : null;
   setBadge($(el, ".hb"), "heartbeat " + (hb === null || hb === undefined ? "–" : hb.toFixed(1) + " s"),
-           hb === null || hb === undefined ? "" : hb > 1.5 || stale ? "bad" : "ok");
+           hb === null || hb === undefined ? "" : old !== null ? old : hb > 1.5 ? "bad" : "ok");
   const mode = link.mode;
   setBadge($(el, ".mode"), "mode " + (mode || "–"), !mode ? "" : mode === "OFFBOARD" ? "ok" : "warn");
   const armed = link.armed;
@@ -155,7 +157,7 @@ function renderLink(veh) {
            armed === true ? "ok" : armed === false ? "warn" : "");
   const sp = link.setpoint_rate_hz;
   setBadge($(el, ".sp"), "setpoints " + (sp === null || sp === undefined ? "–" : sp.toFixed(1) + " Hz"),
-           sp === null || sp === undefined ? "" : sp < 2 || stale ? "bad" : sp < 10 ? "warn" : "ok",
+           sp === null || sp === undefined ? "" : old !== null ? old : sp < 2 ? "bad" : sp < 10 ? "warn" : "ok",
            "OFFBOARD setpoint stream rate (PX4 leaves OFFBOARD below 2 Hz)");
   const acc = link.scans_accepted, rej = link.scans_rejected;
   setBadge($(el, ".scans"), "scans " + (acc === undefined || acc === null ? "–" : acc + " ok / " + rej + " rejected"),
@@ -166,7 +168,9 @@ function renderQ(el, s) {
   const q = s.q_moves || {};
   const moves = MOVES.filter((m) => m in q);
   const vals = moves.map((m) => q[m]).filter((v) => v !== null && v !== undefined);
-  const lo = Math.min(0, ...vals), hi = Math.max(0, ...vals);
+  // bars from just below the lowest admissible Q: the differences between moves are what decide
+  const hi = Math.max(...vals), span = hi - Math.min(...vals);
+  const lo = Math.min(...vals) - (span > 0 ? 0.25 * span : Math.abs(hi) || 1);
   $(el, ".move").textContent = (s.move || "–") + (s.explored ? " (ε-random)" : "");
   const box = $(el, ".qbars");
   box.textContent = "";
@@ -175,12 +179,14 @@ function renderQ(el, s) {
     const v = q[m];
     const row = document.createElement("div");
     row.className = "qrow" + (m === s.move ? " chosen" : "") + (v === null || v === undefined ? " none" : "");
-    const w = v === null || v === undefined || hi === lo ? 0 : (100 * (v - lo)) / (hi - lo);
+    const w = v === null || v === undefined ? 0 : (100 * (v - lo)) / (hi - lo);
     row.innerHTML = '<span class="lab"></span><span class="track"><span class="fill"></span></span><span class="val"></span>';
     $(row, ".lab").textContent = m;
     $(row, ".fill").style.display = "block";
     $(row, ".fill").style.width = w.toFixed(1) + "%";
     $(row, ".val").textContent = v === null || v === undefined ? "blocked" : v.toFixed(2);
+    $(row, ".val").title = v === null || v === undefined ? "inadmissible (occupied, outside, pruned)"
+      : "Q = " + v.toFixed(3) + (hi - v > 0 ? ", " + (hi - v).toFixed(3) + " below the best" : ", the best");
     box.appendChild(row);
   }
 }
