@@ -83,6 +83,7 @@ async def serve(args: argparse.Namespace, stop: asyncio.Event | None = None) -> 
     zenoh_wanted = bool(args.zenoh_connect or args.zenoh_listen or args.zenoh_config)
     if args.replay is not None:
         replay_files(args.replay)  # ConfigError before anything starts
+    conf = zenoh_config_from_args(args) if zenoh_wanted else None  # bad endpoints, too
     sources = []
     if zenoh_wanted:
         sources.append(f"{STATE_KEYS} via {', '.join(args.zenoh_connect + args.zenoh_listen) or 'config'}")
@@ -103,8 +104,8 @@ async def serve(args: argparse.Namespace, stop: asyncio.Event | None = None) -> 
     sub = None
     replay_task = None
     try:
-        if zenoh_wanted:
-            sub = await asyncio.to_thread(StateSubscriber, zenoh_config_from_args(args), store, loop)
+        if conf is not None:
+            sub = await asyncio.to_thread(StateSubscriber, conf, store, loop)
         print(f"{URL_PREFIX}{url}", flush=True)
         print(f"radarnav monitor: {store.source}; Ctrl-C stops", file=sys.stderr, flush=True)
         if args.replay is not None:

@@ -15,12 +15,15 @@ import json
 import math
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from planner.run_files import PLANNER_STATE_FILE, STEPS_FILE, SUMMARY_FILE
 from planner.validation import ConfigError
 from radarnav.monitor.messages import FORMAT, VERSION, BadMessage
 from radarnav.monitor.store import StateStore
+
+if TYPE_CHECKING:
+    from planner.mission import Mission
 
 #: The live daemon's record of every state message it published.
 STATE_FILE = PLANNER_STATE_FILE
@@ -48,7 +51,7 @@ def _read_json(path: Path) -> dict[str, Any]:
     return data if isinstance(data, dict) else {}
 
 
-def _mission_of(run_dir: Path, summary: dict[str, Any]) -> Any:
+def _mission_of(run_dir: Path, summary: dict[str, Any]) -> Mission | None:
     """The run's mission (its ``mission.yaml``, else the summary's ``mission_file``), or None."""
     from planner.mission import load_mission
 
@@ -68,7 +71,7 @@ def steps_messages(run_dir: Path, lines: list[str]) -> list[dict[str, Any] | Bad
     grid = None
     vid = "offline"
     if mission is not None:
-        g = mission.grid()
+        g = mission.grid
         grid = {"x_min_m": g.x_min_m, "y_min_m": g.y_min_m, "cell_m": g.cell_m, "nx": g.nx, "ny": g.ny}
         vid = mission.flight.vehicle_id
     start = summary.get("start_m") or (list(mission.start_m) if mission is not None else None)

@@ -126,12 +126,12 @@ class MonitorServer:
 
     def __init__(self, store: StateStore, stale_s: float = DEFAULT_STALE_S) -> None:
         self.store = store
-        self._runner = web.AppRunner(make_app(store, stale_s), access_log=None)
+        self._runner = web.AppRunner(make_app(store, stale_s), access_log=None, shutdown_timeout=1.0)
         self.url = ""
 
     async def start(self, host: str, port: int) -> str:
         await self._runner.setup()
-        site = web.TCPSite(self._runner, host, port, shutdown_timeout=1.0)
+        site = web.TCPSite(self._runner, host, port)
         await site.start()
         bound_port = int(self._runner.addresses[0][1])
         shown = f"[{host}]" if ":" in host else host

@@ -49,7 +49,10 @@ def state_payload(
     """One version-1 state message (the bytes the daemon puts on Zenoh)."""
     traj = [[1.0 + 0.5 * min(k, nx - 3), 4.5] for k in range(step + 1)]
     if trajectory_len is not None:
-        traj = [[1.0 + (k % (nx - 2)) * cell_m, 1.0 + (k // (nx - 2)) % (ny - 2) * cell_m] for k in range(trajectory_len)]
+        traj = [
+            [1.0 + (k % (nx - 2)) * cell_m, 1.0 + (k // (nx - 2)) % (ny - 2) * cell_m]
+            for k in range(trajectory_len)
+        ]
     stat = 200.0 + 10.0 * step
     fields: dict[str, Any] = {
         "vehicle_id": vehicle_id, "mission": "monitor-test", "seed": 0,
@@ -125,7 +128,9 @@ class MonitorThread:
         self._thread.join(timeout=10)
 
     def api_state(self, history: bool = False) -> dict[str, Any]:
-        with urllib.request.urlopen(self.url + "api/state" + ("?history=1" if history else ""), timeout=5) as r:
+        with urllib.request.urlopen(
+            self.url + "api/state" + ("?history=1" if history else ""), timeout=5
+        ) as r:
             data: dict[str, Any] = json.loads(r.read())
         return data
 
@@ -149,8 +154,15 @@ def browser(width: int = 1300, height: int = 900) -> Iterator[Any]:
 
     opts = webdriver.ChromeOptions()
     opts.binary_location = CHROMIUM
-    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-              f"--window-size={width},{height}", "--hide-scrollbars", "--force-device-scale-factor=1"):
+    for a in (
+        "--headless=new",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-dev-shm-usage",
+        f"--window-size={width},{height}",
+        "--hide-scrollbars",
+        "--force-device-scale-factor=1",
+    ):
         opts.add_argument(a)  # fmt: skip
     driver = webdriver.Chrome(service=Service(shutil.which("chromedriver") or CHROMEDRIVER), options=opts)
     try:
