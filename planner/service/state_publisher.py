@@ -4,17 +4,19 @@ loop of docs/model.md E.7).
 ``publish(phase, decision, record)`` runs on the event loop and only copies: the belief's log-odds,
 the trajectory, the last decision and step record, the link's health. A single worker thread
 encodes the message (``planner.protocol.planner_state``), puts it on
-``radarnav/<id>/planner/state`` and appends it to the run directory's ``planner_state.jsonl``. One
-slot, latest wins: a state not yet taken by the worker when the next one comes is replaced and
-counted (``dropped``), so a slow or absent router never delays the step loop or the setpoint stream.
-A put or a file write that fails is counted and logged once; it never ends the mission (the page is
-an aid, the checkpoint and the step log are the record).
+``radarnav/<id>/planner/state`` and appends it to the run directory's ``planner_state.jsonl``
+(created with its first line: never an empty or a torn file). One slot, latest wins: a state not
+yet taken by the worker when the next one comes is replaced and counted (``dropped``), so a slow or
+absent router never delays the step loop or the setpoint stream. A put or a file write that fails
+is counted and logged once; it never ends the mission (the page is an aid, the checkpoint and the
+step log are the record).
 """
 
 from __future__ import annotations
 
 import asyncio
 import bisect
+import contextlib
 import logging
 import threading
 import time
@@ -103,12 +105,12 @@ class StatePublisher:
         self._thread: threading.Thread | None = None
         self._warned: set[str] = set()
         self.path = None if run_dir is None else run_dir / PLANNER_STATE_FILE
-        if self.path is not None and (fresh or not self.path.exists()):
-            try:  # a resumed run appends to its states; a fresh one starts an empty file
-                atomic_files.write_bytes(self.path, b"")
-            except OSError as exc:
-                self._warn("file", f"planner state file not recorded: {exc}")
-                self.path = None
+        self._file_started = False  # the file exists with whole lines (created by the first state)
+        if self.path is not None:  # a resumed run appends to its states; a fresh one starts anew
+            if fresh:
+                with contextlib.suppress(FileNotFoundError):
+                    self.path.unlink()
+            self._file_started = self.path.exists()
 
     @classmethod
     def of_daemon(cls, daemon: MissionDaemon, *, fresh: bool) -> StatePublisher:
@@ -184,11 +186,13 @@ class StatePublisher:
         if decision is not None:
             self._decision = decision
         ag = self.agent
-        state = build_state(self.fields(phase, record), ag.belief.logodds, ag.belief.clamp)
+        fields = self.fields(phase, record)
+        state = build_state(fields, ag.belief.logodds, ag.belief.clamp)
         self.seq += 1
         with self._cond:
             if self._slot is not None:
                 self.dropped += 1
+            fields["link"]["states_dropped"] = self.dropped  # this one's replacement counted too
             self._slot = state
             if self._thread is None and not self._closing:
                 self._thread = threading.Thread(target=self._work, name="planner-state", daemon=True)
@@ -243,7 +247,11 @@ class StatePublisher:
         if self.path is None:
             return
         try:
-            atomic_files.append_line(self.path, data.decode("utf-8"))
+            if self._file_started:
+                atomic_files.append_line(self.path, data.decode("utf-8"))
+            else:  # created with its first line, never as an empty file
+                atomic_files.write_bytes(self.path, data + b"\n")
+                self._file_started = True
         except OSError as exc:
             self.file_failed += 1
             self._warn("file", f"planner state not recorded in {self.path}: {exc}")

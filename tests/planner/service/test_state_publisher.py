@@ -113,9 +113,14 @@ def test_a_subscriber_sees_every_step_the_map_and_the_end(tmp_path: Path) -> Non
     assert err <= agent.belief.clamp / 254 + 1e-12, err
     assert np.abs(last.logodds).max() > 1.0  # the map is not blank
 
-    # the run directory has every message put (the subscriber may have missed none here either)
+    # the run directory has every message encoded; the subscriber all since it joined (the first
+    # phase messages may come before its session is up: Zenoh keeps no history)
     lines = (f.out / PLANNER_STATE_FILE).read_bytes().splitlines()
-    assert lines == received
+    assert len(lines) >= len(received) and lines[len(lines) - len(received) :] == received
+    recorded = [decode_state(line) for line in lines]
+    assert recorded[0].phase == "connecting" and recorded[0].fields["seq"] == 0
+    dropped = recorded[-1].fields["link"]["states_dropped"]
+    assert len(lines) + dropped == recorded[-1].fields["seq"] + 1  # each message recorded or dropped
 
 
 def test_a_blocked_put_never_delays_the_setpoint_stream(
@@ -168,6 +173,8 @@ def test_a_stuck_put_drops_older_states_and_never_blocks_publish(tmp_path: Path)
         release.wait(10.0)
         puts.append(data)
 
+    (tmp_path / PLANNER_STATE_FILE).write_bytes(b"a previous run's states\n")  # a fresh run drops them
+
     async def run() -> StatePublisher:
         with zenoh_router() as ep, zenoh_client(ep) as session:
             link = MavlinkLink(f"udpin:127.0.0.1:{free_udp_port()}", target_system=1)  # not opened
@@ -194,6 +201,7 @@ def test_a_stuck_put_drops_older_states_and_never_blocks_publish(tmp_path: Path)
     pub = asyncio.run(run())
     assert pub.seq == 52 and pub.dropped == 50  # 49 flying replaced, and the last one by the final
     assert [decode_state(p).phase for p in puts] == ["connecting", "done"]
+    assert decode_state(puts[-1]).fields["link"]["states_dropped"] == 50  # its own replacement counted
     first = decode_state(puts[0])
     assert first.fields["link"]["mode"] is None and first.fields["link"]["heartbeat_age_s"] is None
     assert first.fields["vehicle_m"] is None and first.fields["move"] is None and first.step == 0
