@@ -284,7 +284,8 @@ def policy_label(spec: str, width: int = 18) -> str:
     return "\n".join(line if len(line) <= width else line[: width - 1] + "\u2026" for line in lines)
 
 
-#: The paired panels of the comparison figure: (key of a ``sim.comparison`` entry, title, reference line).
+#: The paired panels of the comparison figure: (key of a ``sim.intervals.compare`` entry, title,
+#: reference line).
 PAIRED_PANELS: tuple[tuple[str, str, float], ...] = (
     ("reward_difference", "Δ reward vs best baseline (paired)", 0.0),
     ("entropy_ratio", "H / H of best baseline (≤ 1.05)", 1.05),
@@ -317,7 +318,7 @@ def evaluation_figure(
 ) -> Figure:
     """Per mission (a row of panels, titled with the mission and its seed count) and metric (a
     column): each policy's mean with its 95 % interval, a policy in the same colour in every panel;
-    with ``paired`` (``sim.comparison.compare`` entries) two more columns, the look-ahead's paired
+    with ``paired`` (``sim.intervals.compare`` entries) two more columns, the look-ahead's paired
     reward difference and entropy ratio against the best baseline (``PAIRED_PANELS``).
 
     ``table`` holds ``sim.evaluation.aggregate`` entries (``mission``, ``policy``, and per metric key

@@ -5,7 +5,7 @@ Runs every mission x policy x seed episode offline on all cores (processes, or R
 ``results.json`` (per-episode summaries and the aggregate), ``results.md`` (mean ± std and
 95 % CI per mission x policy of final entropy, map error rates, final and mean P_D, detector decision
 rate, collisions, path length, decision time and the discounted joint reward, then the paired
-comparison of each look-ahead with the best baseline, ``sim.comparison``) and the comparison figure
+comparison of each look-ahead with the best baseline, ``sim.intervals.compare``) and the comparison figure
 ``evaluation.png`` (``--format``: mean reward, final entropy and mean P_D with 95 % intervals, per
 mission and policy, and the paired differences of the look-ahead). A policy is a built-in
 name or a plug-in ``module:callable`` / ``file.py:callable`` mapping the Gymnasium observation to an
@@ -37,7 +37,7 @@ from radarnav.cli.common import (
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from sim import comparison
+    from sim import intervals
     from sim.evaluation import aggregate, check_jobs, is_plugin, jobs_for, markdown, plugin_spec, run_jobs
 
     policies = [p.strip() for p in args.policies.split(",") if p.strip()]
@@ -60,7 +60,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         rows = run_jobs(jobs, workers, bar.update, backend=args.backend, address=args.address)
     elapsed = time.perf_counter() - t0
     table = aggregate(rows)
-    paired = comparison.compare(rows)
+    paired = intervals.compare(rows)
     out = make_out_dir(args.out)
     write_json(
         out / "results.json",
@@ -77,7 +77,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             "episodes": rows,
         },
     )
-    atomic_files.write_text(out / "results.md", markdown(table) + "\n" + comparison.markdown(paired))
+    paired_md = intervals.comparison_markdown(paired)
+    atomic_files.write_text(out / "results.md", markdown(table) + "\n" + paired_md)
     write_figure(args, out, table, paired)
     where = f"on {workers} processes"
     if args.backend == "ray" and args.address:
@@ -107,7 +108,7 @@ def write_figure(
 ) -> Path:
     """``evaluation.<format>`` beside results.md: per mission and policy the mean discounted joint
     reward, final map entropy and mean P_D with their 95 % intervals (``sim.intervals``), and with
-    ``paired`` (``sim.comparison.compare``) the look-ahead's paired reward difference and entropy ratio
+    ``paired`` (``sim.intervals.compare``) the look-ahead's paired reward difference and entropy ratio
     against the best baseline."""
     from planner.report.plots import evaluation_figure
 

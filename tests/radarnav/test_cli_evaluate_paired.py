@@ -1,5 +1,5 @@
 """``radarnav evaluate``: results.json keys hold their units, the paired comparison of the look-ahead
-with the best baseline (sim/comparison.py) in results.json, results.md and the figure."""
+with the best baseline (sim/intervals.py) in results.json, results.md and the figure."""
 
 from __future__ import annotations
 
@@ -12,7 +12,6 @@ import pytest
 
 from radarnav.cli import main
 from sim import intervals
-from sim.comparison import compare
 from tests.paths import REPO_ROOT
 
 TINY = str(REPO_ROOT / "tests" / "missions" / "gym-tiny.yaml")
@@ -58,7 +57,7 @@ def test_paired_comparison_against_the_best_baseline(run: tuple[Path, dict]) -> 
     assert c["reward_difference"] == pytest.approx(want)
     assert c["reward_holds"] == (want["mean"] >= 0.0)
     assert c["entropy_ratio"]["ci95_low"] <= c["entropy_ratio"]["mean"] <= c["entropy_ratio"]["ci95_high"]
-    assert compare(rows) == json.loads(json.dumps(compare(rows))) == res["comparisons"]
+    assert intervals.compare(rows) == json.loads(json.dumps(intervals.compare(rows))) == res["comparisons"]
     md = (out / "results.md").read_text()
     assert "## Look-ahead vs the best baseline (paired by seed)" in md
     assert re.search(rf"\| gym-tiny \| lookahead \| {best} \| [+-]\d+\.\d{{3}} \[", md)
@@ -69,6 +68,6 @@ def test_paired_comparison_against_the_best_baseline(run: tuple[Path, dict]) -> 
 def test_no_comparison_without_a_lookahead_or_a_baseline() -> None:
     rows = [{"mission": "m", "policy": p, "seed": s, "discounted_reward": 1.0, "final_entropy_nats": 2.0}
             for p in ("greedy", "sweep") for s in range(3)]  # fmt: skip
-    assert compare(rows) == []
+    assert intervals.compare(rows) == []
     only = [{**r, "policy": "lookahead:paper"} for r in rows[:3]]
-    assert compare(only) == []
+    assert intervals.compare(only) == []
