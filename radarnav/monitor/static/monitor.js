@@ -203,7 +203,8 @@ function renderDetection(el, s) {
   const decided = d.detected === true ? '<b class="yes">target detected</b>'
     : d.detected === false ? '<b class="no">no detection</b>' : "no decision";
   $(el, ".det").innerHTML = "Λ = " + fmt(stat, 1) + " vs ξ = " + fmt(thr, 1) + " → " + decided;
-  const parts = ["P(present) = " + fmt(t.p_present, 3)];
+  const parts = [t.p_present === null || t.p_present === undefined ? "P(present): not estimated"
+    : "P(present) = " + fmt(t.p_present, 3)];
   if (t.map_m) parts.push("MAP (" + fmt(t.map_m[0], 1) + ", " + fmt(t.map_m[1], 1) + ") m" +
                           (t.std_m === null || t.std_m === undefined ? "" : " ± " + fmt(t.std_m, 2) + " m"));
   if (t.p_error !== null && t.p_error !== undefined) parts.push("P_e = " + fmt(t.p_error, 3));
