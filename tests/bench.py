@@ -16,6 +16,7 @@ SECTIONS = [
     "bench_evaluation",
     "bench_scan_trust",
     "bench_state",
+    "bench_monitor",
 ]
 
 
