@@ -16,6 +16,7 @@ policy:
   epsilon: false
   reward: {mode: scaled, w_map: 1.0, w_d: 1.0}
   predicted: A
+  detection: paper  # the paper's model: LOS on the MAP map, known target, P1 = 1 (docs/model.md D.5)
 world: worlds/paper-room.yaml
 flight:
   origin_ned_m: [0.0, 0.0]

@@ -9,5 +9,5 @@ steps: 13
 radar: {array: "10x10"}
 detector: {pfa_target: 1.0e-3}
 target_m: [10.0, 10.0]
-policy: {name: lookahead, horizon: 4, gamma: 0.89, epsilon: true}
+policy: {name: lookahead, horizon: 4, gamma: 0.89, epsilon: true, detection: paper}
 world: worlds/paper-room-t2.yaml

@@ -9,5 +9,5 @@ steps: 13
 radar: {array: "4x4"}
 detector: {pfa_target: 1.0e-3}
 target_m: [10.0, 0.0]
-policy: {name: lookahead, horizon: 4, gamma: 0.89, epsilon: false}
+policy: {name: lookahead, horizon: 4, gamma: 0.89, epsilon: false, detection: paper}
 world: worlds/paper-room.yaml

@@ -39,9 +39,11 @@ from planner.math.lattice import (
     first_moves,
 )
 from planner.math.occupancy import OccupancyGrid, Scan, ScanError
+from planner.math.target_belief import TargetBelief
 from planner.mission import Mission
 from planner.mission_policy import build_policy, reward_model
 from planner.policy.base import PolicyInput
+from planner.policy.target_step import planned_pd, target_step
 from planner.random_streams import STREAM_EPSILON, STREAM_POLICY, step_rng
 
 CHECKPOINT_VERSION = 1
@@ -102,6 +104,11 @@ class StepRecord:
     planned_pd: float  # P_D at the position with LOS on the MAP map before the update
     detector_statistic: float | None
     detected: bool | None  # Lambda > xi(P_FA*)
+    #: the target belief after this step's update (docs/model.md C.8); None without a target prior
+    p_present: float | None = None  # P(target present)
+    target_map_m: list[float] | None = None  # the MAP location [x, y] (grid)
+    target_std_m: float | None = None  # RMS distance of the location posterior from the MAP location
+    p_error: float | None = None  # P_e of this step's detection decision, with the beliefs before it
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -139,6 +146,8 @@ class Agent:
         self._mask: np.ndarray | None = None
         self._pending: Decision | None = None
         self._h_prev = self.belief.entropy()
+        prior = mission.target_prior  # the mission's prior only: never a world's target
+        self._target = None if prior is None else prior.belief(mission.grid)
 
     # --- state ---------------------------------------------------------------------------
     @property
@@ -154,6 +163,11 @@ class Agent:
     def phase(self) -> str:
         """``initial`` (awaiting the initial scan), ``decide``, ``move`` (decided), ``observe`` (moved)."""
         return self._phase
+
+    @property
+    def target_belief(self) -> TargetBelief | None:
+        """The target location and presence belief (docs/model.md C.8); None: no target prior."""
+        return self._target
 
     @property
     def awaiting_initial_scan(self) -> bool:
@@ -203,6 +217,7 @@ class Agent:
                     steps=self.mission.steps,
                     history_m=self.history_m,
                     rng=step_rng(self.seed, STREAM_POLICY, self.step),
+                    target=self._target,
                 )
                 choice = self.policy.choose(inp)
                 action, q, n_eval = choice.action, choice.q, choice.n_evaluated
@@ -280,10 +295,15 @@ class Agent:
 
     def _record(self, scan: Scan, stat: float | None, decision: Decision | None, step: int) -> StepRecord:
         self._check_measurement(scan, stat)
-        here = self.model.position(*self.position_m)
-        planned_pd = float(self.model.detection_reward([here], self.belief.map_hat())[0])
+        tb = self._target
+        pd_plan = planned_pd(self.model, self.position_m, self.belief.logodds, tb)
         self.belief.update(scan)  # raises ScanError and leaves the belief unchanged on a bad scan
         h = self.belief.entropy()
+        p_error = None
+        if tb is not None:
+            tb, p_error = target_step(self.model, self.position_m, pd_plan, self.belief.logodds, tb, stat)
+            self._target = tb
+        loc = None if tb is None else tb.map_location_m()
         rec = StepRecord(
             step=step,
             position_m=self.position_m,
@@ -296,9 +316,13 @@ class Agent:
             entropy_nats=h,
             n_observed=int(self.belief.observed.sum()),
             reward_map=float(self.model.r_map(h, self._h_prev)),
-            planned_pd=planned_pd,
+            planned_pd=pd_plan,
             detector_statistic=None if stat is None else float(stat),
             detected=None if stat is None else bool(stat > self.model.xi),
+            p_present=None if tb is None else tb.p_present,
+            target_map_m=None if loc is None else [loc[0], loc[1]],
+            target_std_m=None if tb is None else tb.location_std_m(),
+            p_error=p_error,
         )
         self._h_prev = h
         self.records.append(rec)
@@ -340,6 +364,7 @@ class Agent:
             "mask": None if self._mask is None else self._mask.tolist(),
             "pending": None if self._pending is None else self._pending.as_dict(),
             "records": [r.as_dict() for r in self.records],
+            "target": None if self._target is None else self._target.as_dict(),
         }
 
     @classmethod
@@ -363,4 +388,12 @@ class Agent:
         agent._mask = None if data["mask"] is None else np.asarray(data["mask"], dtype=bool)
         agent._pending = None if data["pending"] is None else Decision.from_dict(data["pending"])
         agent.records = [StepRecord.from_dict(r) for r in data["records"]]
+        saved = data.get("target")  # absent in a checkpoint of a version without the target belief
+        if saved is not None:
+            tb = TargetBelief.from_dict(saved)
+            prior = agent._target
+            if prior is None or tb.points_m.shape != prior.points_m.shape:
+                n = 0 if prior is None else prior.n_hypotheses
+                raise ValueError(f"checkpoint target belief: {tb.n_hypotheses} hypotheses, the mission {n}")
+            agent._target = tb
         return agent

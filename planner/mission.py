@@ -24,6 +24,7 @@ from planner.math.lattice import SETTLE_TOL_M, SETTLE_TOL_MAX_M, STEP_M
 from planner.math.occupancy import CLAMP_DEFAULT
 from planner.math.radar import RadarConfig
 from planner.policy.config import PolicyConfig
+from planner.policy.target_prior import TargetPrior, point_prior
 from planner.protocol.vehicle_id import VEHICLE_ID_PATTERN
 from planner.safety import DEFAULT_CEILING_M, HARD_CEILING_M
 from planner.trajectory import load_trajectory
@@ -211,7 +212,10 @@ class Mission(BaseModel):
     belief: BeliefConfig = BeliefConfig()
     detector: DetectorConfig = DetectorConfig()
     target_m: tuple[float, float] | None = Field(
-        None, description="target hypothesis (grid) the detector plans for; null: none (C)"
+        None, description="known target location (grid), the paper's P1 = 1; null: see target (C)"
+    )
+    target: TargetPrior | None = Field(
+        None, description="target prior: point | region | points | uniform, presence_prior (C.8)"
     )
     policy: PolicyConfig = PolicyConfig()
     world: str | None = Field(
@@ -248,6 +252,38 @@ class Mission(BaseModel):
                 f"[{g.y_min_m}, {g.y_max_m}] m"
             )
         return v
+
+    @model_validator(mode="after")
+    def _one_target_prior(self) -> Mission:
+        if self.target_m is not None and self.target is not None:
+            raise ValueError(
+                f"target_m = {list(self.target_m)} and target (prior = {self.target.prior!r}) both given: "
+                "use one (target_m is the shorthand for target: {prior: point, at_m: [x, y]})"
+            )
+        if self.target is not None:
+            try:
+                self.target.check_area(self.grid)
+            except ValueError as exc:
+                raise ValueError(f"target.{exc}") from None
+        prior = self.target_prior
+        if (
+            self.policy.detection == "paper"
+            and prior is not None
+            and (prior.prior != "point" or prior.presence != 1.0)
+        ):
+            raise ValueError(
+                "policy.detection = 'paper' plans for a known, present target (target_m); the mission's "
+                f"target has prior = {prior.prior!r}, presence_prior = {prior.presence:g}: "
+                "use detection: belief"
+            )
+        return self
+
+    @property
+    def target_prior(self) -> TargetPrior | None:
+        """The target prior: ``target``, or ``target_m`` as a known point; None: no target hypothesis."""
+        if self.target is not None:
+            return self.target
+        return None if self.target_m is None else point_prior(self.target_m)
 
     @model_validator(mode="after")
     def _below_ceiling(self) -> Mission:

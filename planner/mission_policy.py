@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from functools import lru_cache
 
+import numpy as np
+
 from planner.math.detector import LinkBudget
 from planner.math.grid import Grid
 from planner.math.radar import RadarConfig
@@ -32,6 +34,8 @@ def _shared_model(
     target_m: tuple[float, float] | None,
     predicted: str,
     plugin: str,
+    detection: str,
+    target_points_m: tuple[tuple[float, float], ...] | None,
 ) -> RewardModel:
     return RewardModel(
         grid,
@@ -44,12 +48,17 @@ def _shared_model(
         target_m=target_m,
         predicted=predicted,
         plugin=plugin,
+        detection=detection,
+        target_points_m=None if target_points_m is None else np.asarray(target_points_m, dtype=float),
     )
 
 
 def reward_model(mission: Mission) -> RewardModel:
     """The mission's reward model; its geometry caches are shared by the agents of one process."""
     p = mission.policy
+    prior = mission.target_prior
+    points = None if prior is None else tuple(map(tuple, prior.hypotheses(mission.grid)[0].tolist()))
+    known = prior.at_m if prior is not None and prior.prior == "point" else None
     return _shared_model(
         mission.grid,
         mission.radar,
@@ -58,9 +67,11 @@ def reward_model(mission: Mission) -> RewardModel:
         p.reward,
         mission.detector.link,
         mission.detector.pfa_target,
-        mission.target_m,
+        known,
         p.predicted,
         p.plugin,
+        p.detection,
+        points,
     )
 
 

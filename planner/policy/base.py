@@ -1,5 +1,5 @@
 """The policy interface: every policy sees only the belief, its position, the proximity verdict,
-the step counter and the mission's target hypothesis (inside its ``RewardModel``), never a world."""
+the step counter and the target belief (its hypotheses inside the ``RewardModel``), never a world."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import numpy as np
 
 from planner.math.lattice import HOVER_INDEX
 from planner.math.occupancy import OccupancyGrid
+from planner.math.target_belief import TargetBelief
 from planner.policy.rewards import RewardModel
 
 
@@ -26,6 +27,8 @@ class PolicyInput:
     #: start followed by every position reached so far (the current one last)
     history_m: tuple[tuple[float, float], ...]
     rng: np.random.Generator
+    #: the target-location and presence belief (docs/model.md C.8); None: no target hypothesis
+    target: TargetBelief | None = None
 
 
 @dataclass(frozen=True)

@@ -36,13 +36,12 @@ class Greedy(Policy):
         if not inp.mask.any():
             return hover_choice()
         lo = inp.belief.logodds
-        occ = lo > 0.0
         h0 = self.model.entropy(lo)
         q = np.full(len(inp.mask), -math.inf)
         for i in np.flatnonzero(inp.mask):
             p = self.model.position(*destination(inp.position_m, int(i)))
             h = self.model.predicted_entropy(lo, [p])
-            q[i] = float(self.model.reward(h, h0, self.model.detection_reward([p], occ)[0]))
+            q[i] = float(self.model.reward(h, h0, self.model.planned_detection([p], lo, inp.target)[0]))
         best = choose_first_within(q)
         return Choice(best, float(q[best]), int(inp.mask.sum()), q_moves_of(q.tolist()))
 

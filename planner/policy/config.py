@@ -47,6 +47,11 @@ class PolicyConfig(BaseModel):
         "levels", description="look-ahead search: exact speed-ups (E.5) or the brute-force reference"
     )
     prune: bool = Field(True, description="branch-and-bound (exact)")
+    detection: Literal["belief", "paper"] = Field(
+        "belief",
+        description="detection reward: belief = 1 - P_e with expected LOS over the target belief (D.5); "
+        "paper = P_D with LOS on the MAP map, known target, P1 = 1",
+    )
     sweep_lane_steps: int = Field(3, ge=1, description="sweep: lane spacing in 1 m moves")
     frontier_unknown: float = Field(
         0.2, gt=0.0, lt=0.5, description="frontier: a cell is unknown while b in (u, 1 - u)"
@@ -63,3 +68,31 @@ class PolicyConfig(BaseModel):
     def label(self) -> str:
         """The policy's name in reports and tables: ``fixed:T1`` for a fixed trajectory, else the name."""
         return self.name if self.name != "fixed" else f"fixed:{Path(self.trajectory or '').stem}"
+
+
+#: The look-ahead defaults of docs/model.md E.10 (``lookahead_preset("default")``): belief-aware
+#: detection (D.5) with the target belief, horizon and discount chosen by the evaluation there.
+DEFAULT_HORIZON = 6
+DEFAULT_GAMMA = 0.89
+
+
+def lookahead_preset(
+    preset: Literal["default", "paper"], *, epsilon: bool, hover: bool = False
+) -> PolicyConfig:
+    """The look-ahead of a preset: ``paper`` = Algorithm 1 as the paper states it (T_H = 4,
+    gamma = 0.89, H_ref/H + P_D with LOS on the MAP map, known target, P1 = 1: docs/model.md E.2,
+    D.1); ``default`` = the belief-aware look-ahead (docs/model.md E.10)."""
+    if preset == "paper":
+        return PolicyConfig(
+            name="lookahead", horizon=4, gamma=0.89, epsilon=epsilon, hover=hover, detection="paper"
+        )
+    if preset == "default":
+        return PolicyConfig(
+            name="lookahead",
+            horizon=DEFAULT_HORIZON,
+            gamma=DEFAULT_GAMMA,
+            epsilon=epsilon,
+            hover=hover,
+            detection="belief",
+        )
+    raise ValueError(f"preset = {preset!r}: not 'default' or 'paper'")

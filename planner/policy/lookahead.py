@@ -41,6 +41,7 @@ import numpy as np
 
 from planner.math.entropy import entropy_of_logodds
 from planner.math.lattice import HOVER_INDEX, action_set, move_admissible
+from planner.math.target_belief import TargetBelief
 from planner.policy.base import Choice, Policy, PolicyInput, hover_choice, q_moves_of
 from planner.policy.rewards import Q_TOL, PositionData, RewardModel, choose_first_within
 from planner.policy.search_tables import DecisionTables
@@ -114,12 +115,13 @@ def search(
     gamma: float,
     hover: bool = False,
     prune: bool = True,
+    target: TargetBelief | None = None,
 ) -> SearchResult:
-    """The optimised exact search (see the module docstring)."""
+    """The optimised exact search (see the module docstring); ``target``: the target belief (D.5)."""
     mask = np.asarray(mask, dtype=bool)
     if not mask.any():
         return _hover_result(len(mask))
-    s = DecisionTables(model, logodds, position_m, mask, horizon, hover)
+    s = DecisionTables(model, logodds, position_m, mask, horizon, hover, target)
     if model.predicted == "B":
         return _search_plugin(s, gamma)
     T, P = horizon, s.n_pos
@@ -244,6 +246,7 @@ def brute_force(
     horizon: int,
     gamma: float,
     hover: bool = False,
+    target: TargetBelief | None = None,
 ) -> SearchResult:
     """Reference: every admissible sequence, each node's entropy recomputed on the whole grid."""
     mask = np.asarray(mask, dtype=bool)
@@ -257,7 +260,7 @@ def brute_force(
     count = [0]
 
     def pd_at(p: PositionData) -> float:
-        return float(model.detection_reward([p], occ)[0])
+        return float(model.planned_detection([p], logodds, target)[0])
 
     def rec(
         pos: tuple[float, float], path: list[PositionData], depth: int, first: int, g: float, h_prev: float
@@ -318,7 +321,9 @@ class Lookahead(Policy):
         T = self.horizon_at(inp.step, inp.steps)
         lo = inp.belief.logodds
         if self.engine == "brute":
-            res = brute_force(self.model, lo, inp.position_m, inp.mask, T, self.gamma, self.hover)
+            res = brute_force(self.model, lo, inp.position_m, inp.mask, T, self.gamma, self.hover, inp.target)
         else:
-            res = search(self.model, lo, inp.position_m, inp.mask, T, self.gamma, self.hover, self.prune)
+            res = search(
+                self.model, lo, inp.position_m, inp.mask, T, self.gamma, self.hover, self.prune, inp.target
+            )
         return Choice(res.action, res.q, res.n_evaluated, q_moves_of(res.q_actions))

@@ -39,8 +39,9 @@ from planner.math.cache import LruCache
 from planner.math.detector import LinkBudget, detection_probability, threshold
 from planner.math.entropy import entropy_of_logodds, sigmoid
 from planner.math.grid import Grid
-from planner.math.los import los_clear, visible_cells
+from planner.math.los import los_clear, los_crossings, transmittance, visible_cells
 from planner.math.radar import Pose, RadarConfig, footprint
+from planner.math.target_belief import TargetBelief
 from planner.policy.config import RewardConfig
 
 #: Absolute tolerance for Q-value ties (see the module docstring).
@@ -105,6 +106,18 @@ def split_parts(
 
 
 POSITION_CACHE_ENTRIES = 256
+RAY_CACHE_CELLS = 20_000_000  # crossed cells kept over all cached positions (about 320 MB)
+
+
+@dataclass(frozen=True)
+class TargetRays:
+    """Geometry of one UAV position against every target hypothesis (D.5): the cells each LOS ray
+    crosses (``los_crossings``), lambda with a clear LOS and P_D,clear - P_D,blocked."""
+
+    ray: np.ndarray  # hypothesis index per crossed cell
+    cells: np.ndarray  # flat cell index
+    lam: np.ndarray  # (K,)
+    contrast: np.ndarray  # (K,) P_D(lambda_k) - P_D(0)
 
 
 class RewardModel:
@@ -123,6 +136,8 @@ class RewardModel:
         target_m: tuple[float, float] | None,
         predicted: str = "A",
         plugin: str = "mean",
+        detection: str = "paper",
+        target_points_m: np.ndarray | None = None,
     ) -> None:
         self.grid = grid
         self.radar = radar
@@ -141,6 +156,15 @@ class RewardModel:
         self._onehot = np.eye(radar.n_bins)
         # bounded: one look-ahead of depth 8 touches 145 positions; older ones are recomputed if needed
         self._cache: LruCache[tuple[float, float], PositionData] = LruCache(POSITION_CACHE_ENTRIES)
+        if detection not in ("belief", "paper"):
+            raise ValueError(f"detection = {detection!r}: not 'belief' or 'paper'")
+        self.detection = detection
+        #: the location hypotheses of the target belief (fixed per mission; only their weights change)
+        self.target_points_m = None if target_points_m is None else np.asarray(target_points_m, dtype=float)
+        n_k = 0 if self.target_points_m is None else len(self.target_points_m)
+        # the LOS rays of one position to every hypothesis: about 16 bytes per crossed cell; bounded memory
+        entries = int(max(8, min(POSITION_CACHE_ENTRIES, RAY_CACHE_CELLS // max(1, n_k * grid.nx))))
+        self._rays: LruCache[tuple[float, float], TargetRays] = LruCache(entries)
 
     # --- per-position cache ---------------------------------------------------------------
     def position(self, x_m: float, y_m: float) -> PositionData:
@@ -184,6 +208,56 @@ class RewardModel:
         origins = np.array([[p.x_m, p.y_m] for p in positions])
         clear = los_clear(self.grid, occupied, origins, self.target_m)
         return np.where(clear, [p.pd_clear for p in positions], self.pd_blocked)
+
+    def target_rays(self, x_m: float, y_m: float) -> TargetRays:
+        """The cached LOS geometry of position (x, y) against the belief's hypotheses (D.5)."""
+        if self.target_points_m is None:
+            raise ValueError("the reward model has no target hypotheses")
+        key = (round(x_m, 6), round(y_m, 6))
+        tr = self._rays.get(key)
+        if tr is None:
+            pts = self.target_points_m
+            o = np.broadcast_to(np.array([x_m, y_m]), pts.shape)
+            ray, cells = los_crossings(self.grid, o, pts)
+            d = np.hypot(pts[:, 0] - x_m, pts[:, 1] - y_m)
+            lam = np.asarray(self.link.noncentrality(d, True), dtype=float)
+            contrast = detection_probability(lam, self.xi, self.link.n_samples) - self.pd_blocked
+            tr = TargetRays(ray, cells, lam, contrast)
+            self._rays.put(key, tr)
+        return tr
+
+    def los_probability(self, x_m: float, y_m: float, b_flat: np.ndarray) -> np.ndarray:
+        """P_LOS from (x, y) to every hypothesis on the occupancy probabilities ``b_flat`` (C.5)."""
+        tr = self.target_rays(x_m, y_m)
+        return transmittance(b_flat, tr.ray, tr.cells, len(tr.lam))
+
+    def expected_pd(
+        self, positions: Sequence[PositionData], b_flat: np.ndarray, target: TargetBelief
+    ) -> np.ndarray:
+        """E[P_D | present] = sum_k w_k [P_D,blocked + (P_D,clear,k - P_D,blocked) P_LOS,k] (D.5)."""
+        out = np.empty(len(positions))
+        for n, p in enumerate(positions):
+            tr = self.target_rays(p.x_m, p.y_m)
+            pl = transmittance(b_flat, tr.ray, tr.cells, len(tr.lam))
+            out[n] = self.pd_blocked + float(target.weights @ (tr.contrast * pl))
+        return out
+
+    def planned_detection(
+        self, positions: Sequence[PositionData], logodds: np.ndarray, target: TargetBelief | None
+    ) -> np.ndarray:
+        """The detection reward the look-ahead plans with, per position (D.1, D.5): ``paper``: P_D
+        with LOS on the MAP map; ``belief``: 1 - P_e = p1 E[P_D | present] + (1 - p1)(1 - P_FA*)."""
+        lo = np.asarray(logodds, dtype=float)
+        if self.detection == "paper" or target is None or self.target_points_m is None:
+            return self.detection_reward(positions, lo.reshape(self.grid.shape) > 0.0)
+        if target.points_m.shape != self.target_points_m.shape:
+            raise ValueError(
+                f"target belief has {target.n_hypotheses} hypotheses, "
+                f"the reward model {len(self.target_points_m)}"
+            )
+        epd = self.expected_pd(positions, sigmoid(lo.ravel()), target)
+        p1 = target.p_present
+        return p1 * epd + (1.0 - p1) * (1.0 - self.pfa)
 
     # --- reward combination (D.3) ----------------------------------------------------------
     def r_map(self, h: np.ndarray | float, h_prev: np.ndarray | float) -> np.ndarray:

@@ -14,6 +14,7 @@ import numpy as np
 
 from planner.math.entropy import entropy_of_logodds, sigmoid
 from planner.math.lattice import STEP_M, admissible, ball, inside
+from planner.math.target_belief import TargetBelief
 from planner.policy.rewards import PositionData, RewardModel, hbar, split_parts
 
 _CHUNK = 4096  # multisets per vectorised block (bounds the temporaries)
@@ -31,6 +32,7 @@ class DecisionTables:
         mask: np.ndarray,
         horizon: int,
         hover: bool,
+        target: TargetBelief | None = None,
     ) -> None:
         grid = model.grid
         self.model = model
@@ -57,7 +59,7 @@ class DecisionTables:
         pdata = [model.position(float(xs[i]), float(ys[i])) for i in idx_in]
         self.pdata: dict[int, PositionData] = dict(zip(idx_in.tolist(), pdata, strict=True))
         self.pd = np.zeros(self.n_pos)
-        self.pd[idx_in] = model.detection_reward(pdata, self.occ)
+        self.pd[idx_in] = model.planned_detection(pdata, logodds, target)
 
         if model.radar.occlusion:
             parts = [split_parts(p.cells, *model.visible_mu(p, self.occ)) for p in pdata]

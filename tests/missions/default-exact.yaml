@@ -17,6 +17,7 @@ policy:
   epsilon: false
   reward: {mode: scaled, w_map: 1.0, w_d: 1.0}
   predicted: A
+  detection: paper
 world: ../../missions/worlds/paper-room.yaml
 flight:
   origin_ned_m: [0.0, 0.0]
