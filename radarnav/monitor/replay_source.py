@@ -65,33 +65,37 @@ def _mission_of(run_dir: Path, summary: dict[str, Any]) -> Mission | None:
 
 
 def steps_messages(run_dir: Path, lines: list[str]) -> list[dict[str, Any] | BadMessage]:
-    """State messages (version 1, no map) built from the lines of ``steps.jsonl``."""
+    """State messages (version 1 keys, ``belief`` null) built from the lines of ``steps.jsonl``: a start
+    state (step 0, at ``start_m``), then line ``"step": k`` as state ``step = k + 1`` (the format's
+    numbering; the initial scan's line, k = -1, is state 0); the last one has phase ``done``."""
     summary = _read_json(run_dir / SUMMARY_FILE)
     mission = _mission_of(run_dir, summary)
-    grid = None
-    vid = "offline"
+    grid, vid = None, "offline"
     if mission is not None:
         g = mission.grid
         grid = {"x_min_m": g.x_min_m, "y_min_m": g.y_min_m, "cell_m": g.cell_m, "nx": g.nx, "ny": g.ny}
         vid = mission.flight.vehicle_id
     start = summary.get("start_m") or (list(mission.start_m) if mission is not None else None)
-    traj: list[list[float]] = [list(start)] if isinstance(start, list | tuple) else []
+    traj: list[list[float]] = [[float(c) for c in start]] if isinstance(start, list | tuple) else []
     steps = summary.get("steps") or (mission.steps if mission is not None else None)
     out: list[dict[str, Any] | BadMessage] = []
+    records: list[tuple[int, list[float], dict[str, Any]]] = []
     for n, line in enumerate(lines, 1):
         try:
             rec = json.loads(line)
-            pose = [float(c) for c in rec["position_m"]]
-            step = int(rec["step"])
-        except (ValueError, KeyError, TypeError) as exc:
-            out.append(BadMessage(f"{STEPS_FILE} line {n}: {str(exc)[:80]}"))
-            continue
+            records.append((int(rec["step"]) + 1, [float(c) for c in rec["position_m"]], rec))
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
+            out.append(BadMessage(f"{STEPS_FILE} line {n}: {type(exc).__name__} {str(exc)[:80]}"))
+    if traj and not (records and records[0][0] == 0):
+        records.insert(0, (0, traj.pop(), {}))
+    for i, (step, pose, rec) in enumerate(records):
         traj.append(pose)
         q_moves = rec.get("q_moves") or []
         out.append({
             "format": FORMAT, "version": VERSION, "vehicle_id": vid,
             "mission": summary.get("mission"), "seed": summary.get("seed"),
-            "step": step, "steps": steps, "phase": "done" if n == len(lines) else "flying",
+            "step": step, "steps": steps,
+            "phase": "done" if i == len(records) - 1 else "starting" if step == 0 else "flying",
             "time_unix_s": None, "pose_m": pose, "vehicle_m": None,
             "move": rec.get("action"), "explored": bool(rec.get("explored", False)),
             "q_moves": dict(zip(("+x", "-x", "+y", "-y", "hover"), q_moves, strict=False)),

@@ -139,8 +139,8 @@ async def _ws_with_origin(url: str, origin: str) -> int:
             return exc.status
 
 
-def test_a_foreign_origin_cannot_open_the_websocket_and_assets_carry_no_remote_urls() -> None:
-    with MonitorThread(monitor_args(replay=_steps_run(Path(_tmp()), 2))) as mon:
+def test_a_foreign_origin_cannot_open_the_websocket_and_assets_carry_no_remote_urls(tmp_path: Path) -> None:
+    with MonitorThread(monitor_args(replay=_steps_run(tmp_path, 2))) as mon:
         host = mon.url.split("//")[1].rstrip("/")
         assert asyncio.run(_ws_with_origin(mon.url, "http://evil.example")) == 403
         assert asyncio.run(_ws_with_origin(mon.url, f"http://{host}")) == 101
@@ -153,12 +153,6 @@ def test_a_foreign_origin_cannot_open_the_websocket_and_assets_carry_no_remote_u
     for f in STATIC_DIR.iterdir():  # air-gapped: nothing loaded from elsewhere
         text = f.read_text()
         assert "http://" not in text and "https://" not in text and "//cdn" not in text, f.name
-
-
-def _tmp() -> str:
-    import tempfile
-
-    return tempfile.mkdtemp(prefix="monitor-test-")
 
 
 def _steps_run(run: Path, n: int) -> Path:
@@ -192,14 +186,17 @@ def test_replay_of_an_offline_run_plays_its_steps_without_a_map(tmp_path: Path) 
     with (run / "steps.jsonl").open("a") as f:
         f.write("{broken\n")
     with MonitorThread(monitor_args(replay=run, speed=40.0)) as mon:
-        wait_until(lambda: mon.api_state()["totals"]["bad"] == 1, 10.0, "the whole replay")
+        wait_until(lambda: mon.api_state()["totals"]["accepted"] == 5, 10.0, "the whole replay")
         snap = mon.api_state(history=True)
     v = snap["vehicles"]["uav1"]  # the default mission's vehicle id
-    assert v["state"]["step"] == 3 and v["state"]["phase"] == "flying" and v["state"]["belief"] is None
+    # the format's numbering: a start state 0, then the line of step k is state k + 1
+    assert v["state"]["step"] == 4 and v["state"]["phase"] == "done" and v["state"]["belief"] is None
     assert v["state"]["grid"] == {"x_min_m": 0.0, "y_min_m": 0.0, "cell_m": 0.5, "nx": 21, "ny": 21}
     assert v["state"]["q_moves"] == {"+x": 3.0, "-x": None, "+y": 1.0, "-y": 0.5}
     assert v["state"]["trajectory_m"][0] == [1.0, 4.5] and len(v["state"]["trajectory_m"]) == 5
-    assert [h["step"] for h in v["history"]] == [0, 1, 2, 3]
+    assert [h["step"] for h in v["history"]] == [0, 1, 2, 3, 4]
+    assert v["history"][0]["pose_m"] == [1.0, 4.5] and v["history"][1]["pose_m"] == [2.0, 4.5]
+    assert snap["vehicles"]["?"]["counters"]["bad"] == 1
     assert "steps.jsonl line 5" in snap["vehicles"]["?"]["counters"]["last_error"]
 
 
