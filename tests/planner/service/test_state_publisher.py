@@ -207,3 +207,42 @@ def test_a_stuck_put_drops_older_states_and_never_blocks_publish(tmp_path: Path)
     assert first.fields["vehicle_m"] is None and first.fields["move"] is None and first.step == 0
     assert len(first.fields["trajectory_m"]) == 1 <= TRAJECTORY_MAX
     assert (tmp_path / PLANNER_STATE_FILE).read_bytes().splitlines() == puts
+
+
+def test_a_resumed_run_appends_an_abort_names_its_reason_and_a_failing_put_is_counted(tmp_path: Path) -> None:
+    """``fresh=False`` (a resumed run) appends to the states on disk; the final state of an abort has
+    phase ``aborted`` and the reason; a put that raises (``broken_router_put``, a fake) is counted,
+    the state still recorded, and the publisher carries on."""
+    mission = load_mission(DEFAULT)
+    before = b'{"earlier": "states"}\n'
+    (tmp_path / PLANNER_STATE_FILE).write_bytes(before)
+    calls: list[bytes] = []
+
+    def broken_router_put(data: bytes) -> None:
+        calls.append(data)
+        if len(calls) == 1:
+            raise RuntimeError("router gone")
+
+    async def run() -> StatePublisher:
+        with zenoh_router() as ep, zenoh_client(ep) as session:
+            link = MavlinkLink(f"udpin:127.0.0.1:{free_udp_port()}", target_system=1)  # not opened
+            pub = StatePublisher(
+                mission, 0, Agent(mission, 0), link=link,
+                radar=RadarLink(session, vehicle_id="uav1", radar=mission.radar),
+                streamer=SetpointStreamer(link, mission.flight.origin_ned_m),
+                frame=MissionFrame(0.0, 0.0, 1.5), run_dir=tmp_path, fresh=False, put=broken_router_put,
+            )  # fmt: skip
+            pub.publish("connecting")
+            await asyncio.sleep(0.3)
+            pub.final("aborted", "step timeout: vehicle did not arrive")
+            await pub.close()
+            return pub
+
+    pub = asyncio.run(run())
+    assert (pub.published, pub.failed, pub.dropped) == (1, 1, 0)
+    text = (tmp_path / PLANNER_STATE_FILE).read_bytes()
+    assert text.startswith(before)
+    lines = text[len(before) :].splitlines()
+    assert lines == calls  # the failed put's state recorded too
+    last = decode_state(lines[-1])
+    assert last.phase == "aborted" and last.fields["reason"] == "step timeout: vehicle did not arrive"
