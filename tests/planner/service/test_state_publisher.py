@@ -93,6 +93,11 @@ def test_a_subscriber_sees_every_step_the_map_and_the_end(tmp_path: Path) -> Non
         assert s.fields["detector"]["statistic"] == pytest.approx(line["detector_statistic"], rel=1e-12)
         assert s.fields["detector"]["detected"] == line["detected"]
         assert s.fields["trajectory_m"][-1] == line["position_m"]
+        target = s.fields["target"]  # the planner's target belief, as its step log has it
+        for key, logged in (("p_present", "p_present"), ("map_m", "target_map_m"), ("std_m", "target_std_m"),
+                            ("p_error", "p_error")):  # fmt: skip
+            want = line.get(logged)
+            assert target[key] == (None if want is None else pytest.approx(want, rel=1e-12)), key
         q = s.fields["q_moves"]
         assert set(q) >= {"+x", "-x", "+y", "-y"}
         if line["q"] is not None and q[line["action"]] is not None:  # the chosen move has the best Q
