@@ -3,13 +3,13 @@
 # 13 steps per 100 m^2). The policy section's gamma and reward are the scenario's metric for every
 # policy flown in it (sim/offline.py).
 name: empty-office
-description: "held-out: 12 x 12 m office with no target (target absent), T_M = 19"
+description: "held-out: 12 x 12 m office with no target (target absent; uniform prior, P(present) = 0.5), T_M = 19"
 area: {x_min_m: 0.0, x_max_m: 12.0, y_min_m: 0.0, y_max_m: 12.0, cell_m: 0.5}
 start_m: [1.0, 6.0]
 altitude_m: 1.5
 steps: 19
 radar: {array: "10x10"}
 detector: {pfa_target: 1.0e-3}
-target_m: null
+target: {prior: uniform}   # the planner does not know there is no target: P(present) = 0.5
 policy: {name: lookahead, horizon: 4, gamma: 0.89, epsilon: false}
 world: empty-office

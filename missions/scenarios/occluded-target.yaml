@@ -3,7 +3,7 @@
 # 13 steps per 100 m^2). The policy section's gamma and reward are the scenario's metric for every
 # policy flown in it (sim/offline.py).
 name: occluded-target
-description: "held-out: 10 x 10 m room, target behind a wall between it and the start, T_M = 13"
+description: "held-out: 10 x 10 m room, target behind a wall between it and the start, T_M = 13 (known target location)"
 area: {x_min_m: 0.0, x_max_m: 10.0, y_min_m: 0.0, y_max_m: 10.0, cell_m: 0.5}
 start_m: [1.0, 2.0]
 altitude_m: 1.5

@@ -3,13 +3,13 @@
 # 13 steps per 100 m^2). The policy section's gamma and reward are the scenario's metric for every
 # policy flown in it (sim/offline.py).
 name: two-rooms
-description: "held-out: two rooms joined by a door, target in the far room, 16 x 10 m, T_M = 21"
+description: "held-out: two rooms joined by a door, target in the far room (uniform prior), 16 x 10 m, T_M = 21"
 area: {x_min_m: 0.0, x_max_m: 16.0, y_min_m: 0.0, y_max_m: 10.0, cell_m: 0.5}
 start_m: [1.0, 5.0]
 altitude_m: 1.5
 steps: 21
 radar: {array: "10x10"}
 detector: {pfa_target: 1.0e-3}
-target_m: [14.0, 8.0]
+target: {prior: uniform}   # location unknown (every cell), P(present) = 0.5
 policy: {name: lookahead, horizon: 4, gamma: 0.89, epsilon: false}
 world: two-rooms

@@ -3,13 +3,13 @@
 # 13 steps per 100 m^2). The policy section's gamma and reward are the scenario's metric for every
 # policy flown in it (sim/offline.py).
 name: warehouse
-description: "held-out: 22 x 22 m warehouse, three shelving rows, target at the far end of the last aisle, 1 m cells, T_M = 63"
+description: "held-out: 22 x 22 m warehouse, three shelving rows, target at the far end of the last aisle (region prior over the back half), 1 m cells, T_M = 63"
 area: {x_min_m: 0.0, x_max_m: 22.0, y_min_m: 0.0, y_max_m: 22.0, cell_m: 1.0}
 start_m: [1.0, 1.0]
 altitude_m: 1.5
 steps: 63
 radar: {array: "10x10"}
 detector: {pfa_target: 1.0e-3}
-target_m: [20.0, 20.0]
+target: {prior: region, x_m: [0.0, 22.0], y_m: [11.0, 22.0]}   # "in the back half", P(present) = 0.5
 policy: {name: lookahead, horizon: 4, gamma: 0.89, epsilon: false}
 world: warehouse

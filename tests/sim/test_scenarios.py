@@ -92,3 +92,25 @@ def test_lookahead_preset_specs_are_refused_when_unknown() -> None:
 
     with pytest.raises(ConfigError, match="lookahead:fast.*'default', 'paper'"):
         policy_config(mission, "lookahead:fast")
+
+
+def test_scenario_priors_cover_the_true_target() -> None:
+    """Known points where the world's target is, location priors (uniform, region) whose support holds
+    the true target, and the target-absent world with an unknown-location prior (P(present) = 0.5)."""
+    priors = {}
+    for path in SCENARIOS:
+        mission, world = load_sim_mission(path)
+        prior = mission.target_prior
+        assert prior is not None, path.stem
+        priors[path.stem] = prior.prior
+        if world.target is None:
+            assert prior.prior == "uniform" and prior.presence == 0.5, path.stem
+            continue
+        tx, ty = world.target.x_m, world.target.y_m
+        if prior.prior == "point":
+            assert prior.at_m == (tx, ty) and prior.presence == 1.0, path.stem
+        elif prior.prior == "region":
+            assert prior.x_m is not None and prior.y_m is not None
+            assert prior.x_m[0] <= tx <= prior.x_m[1] and prior.y_m[0] <= ty <= prior.y_m[1], path.stem
+    assert list(priors.values()).count("uniform") >= 2 and "region" in priors.values()
+    assert "point" in priors.values()
