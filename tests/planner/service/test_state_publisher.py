@@ -22,7 +22,7 @@ import pytest
 import yaml
 import zenoh
 
-from planner.agent import Agent
+from planner.agent import Agent, Decision, StepRecord
 from planner.mission import load_mission
 from planner.protocol.frames import MissionFrame
 from planner.protocol.planner_state import TRAJECTORY_MAX, decode_state
@@ -251,3 +251,39 @@ def test_a_resumed_run_appends_an_abort_names_its_reason_and_a_failing_put_is_co
     assert lines == calls  # the failed put's state recorded too
     last = decode_state(lines[-1])
     assert last.phase == "aborted" and last.fields["reason"] == "step timeout: vehicle did not arrive"
+
+
+def test_a_step_with_a_target_belief_and_a_hover_decision_is_sent_as_recorded() -> None:
+    """The step's record and decision as the message carries them: the target belief keys, the Q per
+    move in action-set order (``hover`` too when the mission hovers), NaN as null."""
+    mission = load_mission(DEFAULT)
+    record = StepRecord(
+        step=0, position_m=(2.0, 4.5), action="+x", action_index=0, explored=False, q=1.5,
+        n_evaluated=40, decision_time_s=0.01, entropy_nats=290.0, n_observed=30, reward_map=0.1,
+        planned_pd=0.25, detector_statistic=230.0, detected=False,
+        p_present=0.8, target_map_m=[10.0, 0.0], target_std_m=1.25, p_error=math.nan,
+    )  # fmt: skip
+    decision = Decision(
+        step=0, action=0, action_name="+x", position_m=(2.0, 4.5), q=1.5, n_evaluated=40,
+        decision_time_s=0.01, explored=False, q_moves=(1.5, None, 0.5, -0.25, 1.0),
+    )  # fmt: skip
+    puts: list[bytes] = []
+
+    async def run() -> None:
+        with zenoh_router() as ep, zenoh_client(ep) as session:
+            link = MavlinkLink(f"udpin:127.0.0.1:{free_udp_port()}", target_system=1)  # not opened
+            pub = StatePublisher(
+                mission, 0, Agent(mission, 0), link=link,
+                radar=RadarLink(session, vehicle_id="uav1", radar=mission.radar),
+                streamer=SetpointStreamer(link, mission.flight.origin_ned_m),
+                frame=MissionFrame(0.0, 0.0, 1.5), run_dir=None, put=puts.append,
+            )  # fmt: skip
+            pub.publish("flying", decision, record)
+            await pub.close()
+
+    asyncio.run(run())
+    (msg,) = (decode_state(p) for p in puts)
+    assert msg.fields["target"] == {"p_present": 0.8, "map_m": [10.0, 0.0], "std_m": 1.25, "p_error": None}
+    assert msg.fields["q_moves"] == {"+x": 1.5, "-x": None, "+y": 0.5, "-y": -0.25, "hover": 1.0}
+    assert (msg.fields["move"], msg.fields["entropy_nats"], msg.fields["planned_pd"]) == ("+x", 290.0, 0.25)
+    assert msg.fields["detector"]["statistic"] == 230.0 and msg.fields["detector"]["detected"] is False
