@@ -58,7 +58,7 @@ class Seen:
     phase_ms: list[int] = field(default_factory=list)
     scan_steps: list[int | None] = field(default_factory=list)
     scan_ms: list[int] = field(default_factory=list)
-    published: list[tuple[str, bool]] = field(default_factory=list)  # (phase, with a decision)
+    published: list[tuple[str, bool]] = field(default_factory=list)  # (phase, with a Decision)
 
 
 @pytest.fixture
@@ -93,7 +93,7 @@ def fast(monkeypatch: pytest.MonkeyPatch) -> Iterator[Seen]:
     real_publish = StatePublisher.publish
 
     def recording_publish(self: StatePublisher, phase: str, decision: Any = None, *a: Any, **kw: Any) -> None:
-        seen.published.append((phase, decision is not None))
+        seen.published.append((phase, isinstance(decision, Decision)))
         real_publish(self, phase, decision, *a, **kw)
 
     monkeypatch.setattr(in_process, "SPEEDUP", FAST_SPEEDUP)
