@@ -2,7 +2,8 @@
 loads the page while a publisher puts real planner state messages on a real Zenoh session at 4 Hz.
 
 Asserts that the step counter and the map canvas change within 1 s of each published step, that a
-bad message is counted on the page while the updates go on, that a page opened later starts from the
+bad message is counted on the page while the updates go on, that the link badges turn red once no
+state came for ``--stale-s``, that a page opened later starts from the
 snapshot (step and curves), that the screenshot shows the map (many grey levels in the map region)
 and that the page logged no error. The screenshot is saved in the test's tmp dir (monitor.png).
 Without chromium the test fails with the command that installs it (.ci/run does), it does not skip.
@@ -16,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 
 from planner.protocol.zenoh_config import planner_state_key
 from tests.radarnav.monitor_helpers import (
@@ -30,6 +32,7 @@ from tests.zenoh_helpers import wait_until, zenoh_client, zenoh_router
 STEPS = 10
 PERIOD_S = 0.25  # the publisher's rate: 4 steps per second
 UPDATE_WITHIN_S = 1.0
+STALE_S = 1.0  # the monitor's --stale-s here (3 by default)
 
 #: A cheap fingerprint of the map canvas's pixels (changes when any drawn cell or marker does).
 MAP_HASH_JS = """
@@ -56,7 +59,7 @@ def test_the_page_follows_each_step_within_a_second_and_shows_the_map(tmp_path: 
     with (
         zenoh_router() as ep,
         zenoh_client(ep) as pub,
-        MonitorThread(monitor_args(zenoh_connect=[ep])) as mon,
+        MonitorThread(monitor_args(zenoh_connect=[ep], stale_s=STALE_S)) as mon,
         browser(1300, 900) as driver,
     ):
         driver.get(mon.url)
@@ -88,7 +91,12 @@ def test_the_page_follows_each_step_within_a_second_and_shows_the_map(tmp_path: 
         updates = driver.execute_script("return window.radarnavMonitor.updates")
         assert [u["step"] for u in updates] == list(range(STEPS))
 
+        age = driver.find_element(By.CSS_SELECTOR, "#vehicle-uav1 .age")
+        assert "ok" in age.get_attribute("class").split(), age.get_attribute("class")
         png = driver.get_screenshot_as_png()
+        wait_until(lambda: "bad" in age.get_attribute("class").split(), STALE_S + 1.0, "the stale badge")
+        hb = driver.find_element(By.CSS_SELECTOR, "#vehicle-uav1 .hb").get_attribute("class")
+        assert "bad" in hb.split(), f"heartbeat badge of a stale vehicle in flight: {hb}"
         (tmp_path / "monitor.png").write_bytes(png)
         rect = driver.find_element(By.CSS_SELECTOR, "#vehicle-uav1 canvas.map").rect
         errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
@@ -110,4 +118,48 @@ def test_the_page_follows_each_step_within_a_second_and_shows_the_map(tmp_path: 
     assert colours >= 20, f"map region has only {colours} colours"
     greys = region[(np.ptp(region, axis=2) < 3)]  # the belief cells are grey levels
     assert len(np.unique(greys[:, 0].round())) >= 5, "the belief map shows fewer than 5 grey levels"
+    assert not errors, errors
+
+
+def _grid_run(run: Path) -> Path:
+    """A live run directory of 100 x 100-cell states (planner_state.jsonl)."""
+    run.mkdir()
+    lines = [state_payload(k, steps=5, nx=100, ny=100, trajectory_len=50).decode() for k in range(6)]
+    (run / "planner_state.jsonl").write_text("\n".join(lines) + "\n")
+    return run
+
+
+def _offline_run(run: Path) -> Path:
+    """An offline run directory: steps.jsonl only (no map on the wire)."""
+    run.mkdir()
+    (run / "summary.json").write_text('{"mission": "x", "seed": 0, "steps": 5, "start_m": [1.0, 4.5]}')
+    lines = [f'{{"step": {k}, "position_m": [{2 + k}.0, 4.5], "action": "+x", "entropy_nats": {90 - k}}}'
+             for k in range(5)]  # fmt: skip
+    (run / "steps.jsonl").write_text("\n".join(lines) + "\n")
+    return run
+
+
+@pytest.mark.parametrize("make_run", [_grid_run, _offline_run], ids=["100x100-states", "steps-without-map"])
+def test_replays_of_large_maps_and_of_offline_runs_draw_without_page_errors(
+    tmp_path: Path, make_run: Any
+) -> None:
+    require_chromium()
+    from selenium.webdriver.common.by import By
+
+    run = make_run(tmp_path / "run")
+    with MonitorThread(monitor_args(replay=run, speed=50.0)) as mon, browser(1300, 900) as driver:
+        driver.get(mon.url)
+        card = "#vehicle-uav1" if make_run is _grid_run else "#vehicle-offline"
+        wait_until(
+            lambda: (
+                driver.execute_script(
+                    f"const e = document.querySelector('{card} .step'); return e && e.textContent"
+                )
+                == "5"
+            ),
+            10.0,
+            "the replay's last step",
+        )
+        assert driver.find_element(By.CSS_SELECTOR, f"{card} .phase").text in ("flying", "done")
+        errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
     assert not errors, errors
