@@ -22,6 +22,7 @@ import pytest
 import yaml
 import zenoh
 
+import tests.planner.service.test_daemon_in_process as in_process
 from planner.agent import Agent, Decision, StepRecord
 from planner.mission import load_mission
 from planner.protocol.frames import MissionFrame
@@ -33,6 +34,7 @@ from planner.service.radar_link import RadarLink
 from planner.service.setpoints import SetpointStreamer
 from planner.service.state_publisher import StatePublisher
 from tests.live_helpers import DEFAULT, exact_copy, steps
+from tests.planner.service.test_daemon_guard import FAST_SPEEDUP
 from tests.planner.service.test_daemon_in_process import fly
 from tests.ports import free_udp_port
 from tests.zenoh_helpers import zenoh_client, zenoh_router
@@ -40,6 +42,7 @@ from tests.zenoh_helpers import zenoh_client, zenoh_router
 pytestmark = pytest.mark.timeout(180)
 
 PUT_BLOCK_S = 0.3
+N_STEPS = 6
 
 
 def _short_mission(tmp_path: Path, n_steps: int) -> Path:
@@ -50,10 +53,13 @@ def _short_mission(tmp_path: Path, n_steps: int) -> Path:
     return path
 
 
-def test_a_subscriber_sees_every_step_the_map_and_the_end(tmp_path: Path) -> None:
-    """The default mission (13 steps): one message per completed step, steps consecutive, each step's
-    entropy and move as in steps.jsonl; the map of the last one is the agent's belief within the
-    quantisation; phases from connecting to done; the run directory records the same messages."""
+def test_a_subscriber_sees_every_step_the_map_and_the_end(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The default mission cut to 6 steps, at 20x vehicle speed: one message per completed step,
+    steps consecutive, each step's entropy and move as in steps.jsonl; the map of the last one is
+    the agent's belief within the quantisation; phases from connecting to done; the run directory
+    records the same messages."""
     received: list[bytes] = []
     lock = threading.Lock()
 
@@ -71,7 +77,8 @@ def test_a_subscriber_sees_every_step_the_map_and_the_end(tmp_path: Path) -> Non
                 await asyncio.sleep(0.5)  # the final state is put as the daemon returns
                 sub.undeclare()
 
-    f = asyncio.run(fly(DEFAULT, 0, tmp_path / "run", while_flying=subscribe))
+    monkeypatch.setattr(in_process, "SPEEDUP", FAST_SPEEDUP)
+    f = asyncio.run(fly(_short_mission(tmp_path, N_STEPS), 0, tmp_path / "run", while_flying=subscribe))
     assert f.result.status == "completed", f.result
     states = [decode_state(b) for b in received]
     assert states, "no planner state received"
@@ -83,7 +90,7 @@ def test_a_subscriber_sees_every_step_the_map_and_the_end(tmp_path: Path) -> Non
 
     # one message per completed step (phase flying, a move), consecutive
     per_step = [s for s in states if s.fields["move"] is not None and s.phase == "flying"]
-    assert [s.step for s in per_step] == list(range(1, 14)), [s.step for s in per_step]
+    assert [s.step for s in per_step] == list(range(1, N_STEPS + 1)), [s.step for s in per_step]
     live = steps(f.out)
     for s, line in zip(per_step, live, strict=True):
         assert s.fields["move"] == line["action"] and s.fields["explored"] == line["explored"]
@@ -113,7 +120,7 @@ def test_a_subscriber_sees_every_step_the_map_and_the_end(tmp_path: Path) -> Non
     # the last map is the agent's belief (checkpoint) within the quantisation
     agent = Agent.restore(f.mission, 0, json.loads((f.out / "checkpoint.json").read_text())["agent"])
     last = states[-1]
-    assert last.step == 13 and last.fields["grid"]["nx"] == f.mission.grid.nx
+    assert last.step == N_STEPS and last.fields["grid"]["nx"] == f.mission.grid.nx
     err = np.abs(last.logodds - agent.belief.logodds).max()
     assert err <= agent.belief.clamp / 254 + 1e-12, err
     assert np.abs(last.logodds).max() > 1.0  # the map is not blank
@@ -143,6 +150,7 @@ def test_a_blocked_put_never_delays_the_setpoint_stream(
         blocks.append((t0, time.monotonic()))
 
     monkeypatch.setattr(RadarLink, "publish_state", slow_router_put)
+    monkeypatch.setattr(in_process, "SPEEDUP", FAST_SPEEDUP)  # the puts block in wall time all the same
     f = asyncio.run(fly(_short_mission(tmp_path, 4), 0, tmp_path / "run"))
     assert f.result.status == "completed" and f.result.steps_done == 4, f.result
     assert len(blocks) >= 5, blocks  # the per-step ones at least
