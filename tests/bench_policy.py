@@ -21,6 +21,7 @@ from planner.agent import Agent
 from planner.math.radar import Pose
 from planner.mission import Mission, mission_from_data
 from planner.mission_policy import reward_model
+from planner.policy.config import DEFAULT_HORIZON, lookahead_preset
 from planner.policy.lookahead import brute_force, search
 from planner.random_streams import STREAM_DETECTOR, STREAM_RADAR, step_rng
 from sim.evaluation import jobs_for, run_jobs
@@ -79,6 +80,73 @@ def _latency(mission: Mission, states: list[State], horizon: int, engine: str = 
     }
 
 
+BeliefState = tuple[np.ndarray, tuple[float, float], np.ndarray, Any]
+
+
+def _belief_states(mission: Mission, world: World, seeds: range) -> list[BeliefState]:
+    """(log-odds, position, first-move mask, target belief) before every decision of episodes flown by
+    the mission's own policy (the belief-aware default preset in ``_preset``)."""
+    sensors = WorldSensors(world, mission.radar)
+    out: list[BeliefState] = []
+    for seed in seeds:
+        agent = Agent(mission, seed)
+        for k in range(mission.steps):
+            prox = sensors.proximity(*agent.position_m)
+            out.append(
+                (
+                    agent.belief.logodds.copy(),
+                    agent.position_m,
+                    agent.first_move_mask(prox),
+                    agent.target_belief,
+                )
+            )
+            agent.apply(agent.decide(prox))
+            x, y = agent.position_m
+            agent.observe(
+                sensors.scan(Pose(x, y), step_rng(seed, STREAM_RADAR, k)),
+                sensors.detection(x, y, step_rng(seed, STREAM_DETECTOR, k)).statistic,
+            )
+    return out
+
+
+def _preset(mission: Mission, target: dict[str, Any] | None) -> Mission:
+    """``mission`` flown by ``lookahead_preset("default")``, with the target prior ``target`` if given."""
+    data = mission.model_dump(mode="json")
+    data["policy"] = lookahead_preset("default", epsilon=False).model_dump(mode="json")
+    if target is not None:
+        data["target_m"], data["target"] = None, target
+    return mission_from_data(data, "bench")
+
+
+def _belief_latency(mission: Mission, states: list[BeliefState], horizon: int) -> dict[str, Any]:
+    """Decision time of the belief-aware search (D.5), warm caches after a first pass."""
+    model = reward_model(mission)
+    p = mission.policy
+
+    def once(s: BeliefState) -> float:
+        t0 = time.perf_counter()
+        search(model, s[0], s[1], s[2], horizon, p.gamma, p.hover, p.prune, s[3])
+        return time.perf_counter() - t0
+
+    cold = np.array([once(s) for s in states]) * 1e3
+    t = np.array([once(s) for s in states]) * 1e3
+    return {
+        "cold_first_ms": float(cold[0]),
+        "cold_median_ms": float(np.median(cold)),
+        "horizon": horizon,
+        "detection": p.detection,
+        "hypotheses": 0 if s_target(states) is None else int(s_target(states).n_hypotheses),
+        "decisions": len(states),
+        "median_ms": float(np.median(t)),
+        "p95_ms": float(np.percentile(t, 95)),
+        "max_ms": float(t.max()),
+    }
+
+
+def s_target(states: list[BeliefState]) -> Any:
+    return states[0][3] if states else None
+
+
 def _big_world() -> tuple[Mission, World]:
     """100 x 100 cells of 1 m with scattered boxes; start in the middle."""
     rng = np.random.default_rng(0)
@@ -122,6 +190,15 @@ def run(seeds: int = 4, eval_seeds: int = 5) -> dict[str, Any]:
     out["speedup_T4_vs_brute"] = brute["median_ms"] / fast["median_ms"]
     big_mission, big_world = _big_world()
     out["lookahead_T4_100x100_1m"] = _latency(big_mission, _states(big_mission, big_world, range(2)), 4)
+    # the belief-aware look-ahead (docs/model.md D.5, E.10): known target and uniform prior, paper grid
+    for label, target in (("known", None), ("uniform", {"prior": "uniform"})):
+        m = _preset(mission, target)
+        states = _belief_states(m, world, range(seeds))
+        for h in sorted({4, DEFAULT_HORIZON}):
+            out[f"belief_T{h}_paper_{label}"] = _belief_latency(m, states, h)
+    big_u = _preset(big_mission, {"prior": "uniform"})
+    big_states = _belief_states(big_u.model_copy(update={"steps": 6}), big_world, range(1))
+    out["belief_T4_100x100_1m_uniform"] = _belief_latency(big_u, big_states, 4)
 
     paths = [str(p) for p in sorted(MISSIONS.glob("paper-*.yaml"))]
     policies = ["lookahead", "greedy", "sweep", "random", "frontier", "fixed:T1"]
@@ -147,6 +224,9 @@ def run(seeds: int = 4, eval_seeds: int = 5) -> dict[str, Any]:
         "lookahead_T4_paper_ms": 5.0,
         "lookahead_T4_100x100_1m_ms": 50.0,
         "lookahead_T8_paper_ms": 100.0,
+        f"belief_T{DEFAULT_HORIZON}_paper_median_ms": 5.0,
+        f"belief_T{DEFAULT_HORIZON}_paper_p95_ms": 20.0,
+        "belief_T4_100x100_1m_uniform_median_ms": 50.0,
     }
     return out
 

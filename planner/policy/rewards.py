@@ -18,8 +18,10 @@ Option B (D.2): synthesise e_bar = E_n (1 + X), X_bs = sum_{l in I(s)} q_l x_l(b
 node's predicted belief (mean ``b`` or MAP ``1{b > 0.5}``), then apply the real update B.2 along the
 path (so it depends on the order of the path). The occlusion option is ignored by option B.
 
-Detection reward (D.1, C.5): ``P_D(lambda(p))`` at P_FA* with LOS tested on the MAP map; with no
-target hypothesis every position gets P_D(0) = P_FA (a constant, so it does not steer).
+Detection reward (D.1, C.5, D.5): ``detection: paper``: ``P_D(lambda(p))`` at P_FA* with LOS tested on
+the MAP map; ``detection: belief``: 1 - P_e under the target belief with the expected LOS
+``prod (1 - b_i)`` (``planned_detection``). With no target hypothesis every position gets
+P_D(0) = P_FA (a constant, so it does not steer).
 
 Q values are compared with an absolute tolerance ``Q_TOL``: the first action in the lexicographic
 order +x, -x, +y, -y (, hover) whose Q is within ``Q_TOL`` of the maximum wins. Every search (the
@@ -235,11 +237,18 @@ class RewardModel:
         self, positions: Sequence[PositionData], b_flat: np.ndarray, target: TargetBelief
     ) -> np.ndarray:
         """E[P_D | present] = sum_k w_k [P_D,blocked + (P_D,clear,k - P_D,blocked) P_LOS,k] (D.5)."""
-        out = np.empty(len(positions))
-        for n, p in enumerate(positions):
-            tr = self.target_rays(p.x_m, p.y_m)
-            pl = transmittance(b_flat, tr.ray, tr.cells, len(tr.lam))
-            out[n] = self.pd_blocked + float(target.weights @ (tr.contrast * pl))
+        n_p = len(positions)
+        if n_p == 0:
+            return np.zeros(0)
+        with np.errstate(divide="ignore"):
+            log_free = np.log1p(-np.clip(np.asarray(b_flat, dtype=float), 0.0, 1.0))
+        rays = [self.target_rays(p.x_m, p.y_m) for p in positions]
+        n_k = len(target.weights)
+        ray = np.concatenate([tr.ray + n * n_k for n, tr in enumerate(rays)])
+        cells = np.concatenate([tr.cells for tr in rays])
+        s = np.bincount(ray, weights=log_free[cells], minlength=n_p * n_k).reshape(n_p, n_k)
+        wc = np.stack([tr.contrast for tr in rays]) * target.weights[None, :]
+        out: np.ndarray = self.pd_blocked + (wc * np.exp(s)).sum(axis=1)
         return out
 
     def planned_detection(
