@@ -284,8 +284,43 @@ def run_module(module: Module, root: Path, max_children: int, keep: bool) -> dic
             shutil.rmtree(work, ignore_errors=True)
 
 
-def markdown(rows: list[dict[str, Any]]) -> str:
-    """The result table and the survivors of ``rows`` (summary entries) as docs/testing.md shows them."""
+def doc_name(mutant: str) -> str:
+    """``Class.method #N`` or ``function #N`` of mutmut's mutant name (as docs/testing.md lists them)."""
+    name, _, number = mutant.rpartition("__mutmut_")
+    local = name.rsplit(".", 1)[-1]
+    if local.startswith("x\u01c1"):
+        local = ".".join(local[2:].split("\u01c1"))
+    elif local.startswith("x_"):
+        local = local[2:]
+    return f"{local} #{number}"
+
+
+def doc_diff(diff: str) -> str:
+    """A mutant's diff on one line: the removed lines, then the added ones, joined by `` → ``."""
+    lines = diff.splitlines()
+    return " → ".join(
+        [ln[1:].strip() for ln in lines if ln.startswith("-")]
+        + [ln[1:].strip() for ln in lines if ln.startswith("+")]
+    )
+
+
+#: A survivor's line in docs/testing.md: "- `name #N`: `diff` — reason".
+_DOC_LINE = re.compile(r"^- `(?P<name>[^`]+) #\d+`: `(?P<diff>.*)` — (?P<reason>.+)$")
+
+
+def known_reasons(doc: str) -> dict[tuple[str, str], str]:
+    """The reason given in ``doc`` (docs/testing.md) for each survivor, by function and diff (the
+    numbers change when the function does; the diff does not)."""
+    out: dict[tuple[str, str], str] = {}
+    for line in doc.splitlines():
+        if m := _DOC_LINE.match(line):
+            out[(m["name"], m["diff"])] = m["reason"]
+    return out
+
+
+def markdown(rows: list[dict[str, Any]], reasons: dict[tuple[str, str], str] | None = None) -> str:
+    """The result table and the survivors of ``rows`` (summary entries) as docs/testing.md shows them,
+    each survivor with its reason from ``reasons`` (``known_reasons``) or **reason needed**."""
     out = [
         "| module | mutants | killed | timeout | survived | other | killed % | seconds |",
         "|---|---|---|---|---|---|---|---|",
@@ -296,11 +331,16 @@ def markdown(rows: list[dict[str, Any]]) -> str:
             f"| `{r['module']}` | {r['mutants']} | {r['killed']} | {r['timeout']} | {r['survived']} "
             f"| {other} | {r['killed_pct']} | {r['seconds']} |"
         )
-    out.append("")
     for r in rows:
+        if not r["survivors"]:
+            continue
+        out += ["", f"**`{r['module']}`**", ""]
         for s in r["survivors"]:
-            diff = " / ".join(line.strip() for line in s["diff"].splitlines())
-            out.append(f"- `{s['mutant']}` ({s['status']}): `{diff}`")
+            name, diff = doc_name(s["mutant"]), doc_diff(s["diff"])
+            func = name.split(" #")[0]
+            reason = (reasons or {}).get((func, diff), "**reason needed**")
+            status = "" if s["status"] == "survived" else f" ({s['status']})"
+            out.append(f"- `{name}`{status}: `{diff}` — {reason}")
     return "\n".join(out) + "\n"
 
 
@@ -314,10 +354,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--markdown", type=Path, nargs="+", metavar="JSON", help="print summaries as markdown and exit"
     )
+    p.add_argument(
+        "--reasons",
+        type=Path,
+        metavar="MD",
+        help="with --markdown: carry each survivor's reason over from MD",
+    )
     args = p.parse_args(argv)
     if args.markdown:
         rows = [row for f in args.markdown for row in json.loads(f.read_text(encoding="utf-8"))["modules"]]
-        print(markdown(rows), end="")
+        reasons = known_reasons(args.reasons.read_text(encoding="utf-8")) if args.reasons else None
+        print(markdown(rows, reasons), end="")
         return 0
     known = {m.path: m for m in MODULES}
     if args.list:
