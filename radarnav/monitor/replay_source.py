@@ -4,7 +4,8 @@ A live run directory has ``planner_state.jsonl`` (every published state message,
 format.md): each line goes through the same decoding and counters as a Zenoh sample, spaced by the
 messages' own ``time_unix_s`` divided by the speed. An offline run (``radarnav simulate``) has only
 ``steps.jsonl`` (the step log of docs/model.md E.4): its lines become states without a per-step map
-(``belief`` null; the grid from the run's mission when it can be read), one step per second of replay
+(``belief`` null; the grid and the detector threshold of C.1 from the run's mission when it can be
+read), one step per second of replay
 at speed 1.
 """
 
@@ -17,6 +18,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from planner.math.detector import threshold
 from planner.run_files import PLANNER_STATE_FILE, STEPS_FILE, SUMMARY_FILE
 from planner.validation import ConfigError
 from radarnav.monitor.messages import FORMAT, VERSION, BadMessage
@@ -55,11 +57,11 @@ def _mission_of(run_dir: Path, summary: dict[str, Any]) -> Mission | None:
     """The run's mission (its ``mission.yaml``, else the summary's ``mission_file``), or None."""
     from planner.mission import load_mission
 
-    for cand in (run_dir / "mission.yaml", summary.get("mission_file")):
-        if isinstance(cand, str | Path) and Path(cand).is_file():
+    for cand in (run_dir / "mission.yaml", summary.get("mission_file")):  # a path or a bundled name
+        if isinstance(cand, str | Path) and str(cand).strip():
             try:
-                return load_mission(Path(cand))
-            except ConfigError:
+                return load_mission(cand)
+            except (ConfigError, OSError):
                 continue
     return None
 
@@ -70,8 +72,9 @@ def steps_messages(run_dir: Path, lines: list[str]) -> list[dict[str, Any] | Bad
     numbering; the initial scan's line, k = -1, is state 0); the last one has phase ``done``."""
     summary = _read_json(run_dir / SUMMARY_FILE)
     mission = _mission_of(run_dir, summary)
-    grid, vid = None, "offline"
+    grid, vid, xi = None, "offline", None
     if mission is not None:
+        xi = float(threshold(mission.detector.pfa_target, mission.detector.link.n_samples))
         g = mission.grid
         grid = {"x_min_m": g.x_min_m, "y_min_m": g.y_min_m, "cell_m": g.cell_m, "nx": g.nx, "ny": g.ny}
         vid = mission.flight.vehicle_id
@@ -101,7 +104,7 @@ def steps_messages(run_dir: Path, lines: list[str]) -> list[dict[str, Any] | Bad
             "q_moves": dict(zip(("+x", "-x", "+y", "-y", "hover"), q_moves, strict=False)),
             "grid": grid, "belief": None,
             "entropy_nats": rec.get("entropy_nats"), "planned_pd": rec.get("planned_pd"),
-            "detector": {"statistic": rec.get("detector_statistic"), "threshold": None,
+            "detector": {"statistic": rec.get("detector_statistic"), "threshold": xi,
                          "detected": rec.get("detected")},
             "target": {k: rec.get(f) for k, f in
                        (("p_present", "p_present"), ("map_m", "target_map_m"), ("std_m", "target_std_m"),

@@ -288,7 +288,7 @@ function drawMap(veh) {
   } else {
     ctx.fillStyle = "#eceff2"; ctx.fillRect(px, py, pw, ph);
     ctx.fillStyle = "#5c6670"; ctx.font = "12px sans-serif"; ctx.textAlign = "center";
-    ctx.fillText("no per-step map in this run (steps.jsonl)", px + pw / 2, py + ph / 2);
+    ctx.fillText("no per-step map in this run (steps.jsonl): trajectory only", px + pw / 2, py + 18);
   }
   ctx.strokeStyle = "#1b1f24"; ctx.lineWidth = 1; ctx.strokeRect(px + 0.5, py + 0.5, pw - 1, ph - 1);
 
