@@ -10,13 +10,23 @@ from __future__ import annotations
 
 import pytest
 
-#: Node-id prefixes of the slowest tests, longest first; everything else keeps its collection order.
+#: Node-id prefixes of the slowest tests (or ``@name``: the tests of xdist group ``name``), longest
+#: first; everything else keeps its collection order. The paper table's scenarios (CPU-bound, each on
+#: its own process pool) alternate with long flights (waiting on the simulator), so that while one
+#: worker computes a table the other flies.
 SLOW_FIRST = (
-    "tests/sim/test_offline_paper.py",
+    "@offline_paper_paper-10x10-t1",
     "tests/sim/faults/test_daemon_faults.py::test_sigkill_20_times_at_random_steps",
+    "@offline_paper_paper-10x10-t2",
     "tests/planner/service/test_load.py",
+    "@offline_paper_paper-10x10-t1-eps",
     "tests/sim/faults/test_daemon_faults.py::test_mavlink_silence",
+    "@offline_paper_paper-10x10-t2-eps",
     "tests/planner/policy/test_policy_safety.py",
+    "@offline_paper_paper-4x4-t2",
+    "@offline_paper_paper-4x4-t2-eps",
+    "@offline_paper_paper-4x4-t1",
+    "@offline_paper_paper-4x4-t1-eps",
     "tests/properties/test_properties.py",
     "tests/sim/faults/test_daemon_faults.py",
     "tests/planner/service/test_one_owner_cli.py",
@@ -34,10 +44,22 @@ SLOW_FIRST = (
 )
 
 
-def slow_rank(nodeid: str) -> int:
-    """Position of ``nodeid`` in ``SLOW_FIRST`` (``len(SLOW_FIRST)`` if it is not listed)."""
-    return next((i for i, prefix in enumerate(SLOW_FIRST) if nodeid.startswith(prefix)), len(SLOW_FIRST))
+def slow_rank(nodeid: str, group: str | None = None) -> int:
+    """Position of ``nodeid`` (of xdist group ``group``) in ``SLOW_FIRST`` (``len(SLOW_FIRST)`` if it
+    is not listed)."""
+    tag = f"@{group}" if group else None
+    return next(
+        (i for i, key in enumerate(SLOW_FIRST) if key == tag or (key[0] != "@" and nodeid.startswith(key))),
+        len(SLOW_FIRST),
+    )
+
+
+def _group(item: pytest.Item) -> str | None:
+    mark = item.get_closest_marker("xdist_group")
+    if mark is None:
+        return None
+    return str(mark.args[0] if mark.args else mark.kwargs.get("name"))
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    items.sort(key=lambda item: slow_rank(item.nodeid))  # stable: the rest keeps its order
+    items.sort(key=lambda item: slow_rank(item.nodeid, _group(item)))  # stable: the rest keeps its order
