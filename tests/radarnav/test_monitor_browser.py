@@ -3,7 +3,7 @@ loads the page while a publisher puts real planner state messages on a real Zeno
 
 Asserts that the step counter and the map canvas change within 1 s of each published step, that a
 bad message is counted on the page while the updates go on, that the link badges turn red once no
-state came for ``--stale-s``, that a page opened later starts from the
+state came for ``--stale-s``, that two vehicles stand side by side, that a page opened later starts from the
 snapshot (step and curves), that the screenshot shows the map (many grey levels in the map region)
 and that the page logged no error. The screenshot is saved in the test's tmp dir (monitor.png).
 Without chromium the test fails with the command that installs it (.ci/run does), it does not skip.
@@ -60,11 +60,13 @@ def test_the_page_follows_each_step_within_a_second_and_shows_the_map(tmp_path: 
         zenoh_router() as ep,
         zenoh_client(ep) as pub,
         MonitorThread(monitor_args(zenoh_connect=[ep], stale_s=STALE_S)) as mon,
-        browser(1300, 900) as driver,
+        browser(1600, 900) as driver,
     ):
         driver.get(mon.url)
         wait_until(lambda: driver.find_element(By.ID, "conn").text == "live", 20.0, "the WebSocket")
         time.sleep(0.3)  # the monitor's subscription reaches the router
+        pub.put(planner_state_key("uav2"), state_payload(2, vehicle_id="uav2", nx=41, ny=21))
+        wait_until(lambda: len(driver.find_elements(By.CSS_SELECTOR, ".vehicle")) == 1, 5.0, "uav2's card")
         delays: list[float] = []
         last_hash = None
         for k in range(STEPS):
@@ -89,7 +91,7 @@ def test_the_page_follows_each_step_within_a_second_and_shows_the_map(tmp_path: 
         assert refused.startswith("refused 1"), refused
         assert "version" in driver.find_element(By.CSS_SELECTOR, "#vehicle-uav1 .error").text
         updates = driver.execute_script("return window.radarnavMonitor.updates")
-        assert [u["step"] for u in updates] == list(range(STEPS))
+        assert [u["step"] for u in updates if u["vehicle_id"] == "uav1"] == list(range(STEPS))
 
         age = driver.find_element(By.CSS_SELECTOR, "#vehicle-uav1 .age")
         assert "ok" in age.get_attribute("class").split(), age.get_attribute("class")
@@ -100,6 +102,8 @@ def test_the_page_follows_each_step_within_a_second_and_shows_the_map(tmp_path: 
         (tmp_path / "monitor.png").write_bytes(png)
         rect = driver.find_element(By.CSS_SELECTOR, "#vehicle-uav1 canvas.map").rect
         errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+        cards = [c.rect for c in driver.find_elements(By.CSS_SELECTOR, ".vehicle")]
+        assert len(cards) == 2 and cards[0]["y"] == cards[1]["y"] and cards[0]["x"] < cards[1]["x"], cards
 
         driver.get(mon.url)  # a page opened mid-flight starts from the snapshot
         wait_until(lambda: _page(driver)[0] == str(STEPS - 1), 5.0, "the snapshot's step")

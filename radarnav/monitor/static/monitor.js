@@ -3,6 +3,7 @@
 "use strict";
 
 const MOVES = ["+x", "-x", "+y", "-y", "hover"];
+const MAP_W = 430, MAP_MAX_H = 430, CURVES_W = 300, CURVES_H = 170; // canvas sizes, CSS pixels
 const vehicles = new Map(); // vehicle_id -> {state, history, counters, lastSeenMs, el}
 let staleS = 3.0;
 let retryMs = 250;
@@ -212,19 +213,18 @@ function renderDetection(el, s) {
 }
 
 // ---- canvas helpers --------------------------------------------------------------------------
-function prepCanvas(canvas) {
+// A canvas of w x h CSS pixels drawn at the screen's pixel density; returns [ctx, w, h], cleared.
+function prepCanvas(canvas, w, h) {
   const dpr = window.devicePixelRatio || 1;
-  const w = Number(canvas.getAttribute("width")), h = Number(canvas.getAttribute("height"));
-  if (!canvas.dataset.w) {
-    canvas.dataset.w = w; canvas.dataset.h = h;
+  if (canvas.dataset.size !== w + "x" + h + "@" + dpr) {
+    canvas.dataset.size = w + "x" + h + "@" + dpr;
     canvas.style.width = w + "px"; canvas.style.height = h + "px";
     canvas.width = Math.round(w * dpr); canvas.height = Math.round(h * dpr);
   }
   const ctx = canvas.getContext("2d");
   ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
-  const cw = Number(canvas.dataset.w), ch = Number(canvas.dataset.h);
-  ctx.clearRect(0, 0, cw, ch);
-  return [ctx, cw, ch];
+  ctx.clearRect(0, 0, w, h);
+  return [ctx, w, h];
 }
 
 function niceStep(span, n) {
@@ -266,7 +266,6 @@ function trajectoryOf(veh, s) {
 
 function drawMap(veh) {
   const s = veh.state, canvas = $(veh.el, ".map");
-  const [ctx, W, H] = prepCanvas(canvas);
   const g = s.grid, traj = trajectoryOf(veh, s);
   const m = { l: 40, r: 66, t: 8, b: 34 };
   let x0, x1, y0, y1;
@@ -278,6 +277,9 @@ function drawMap(veh) {
     x0 = Math.min(...pts.map((p) => p[0])) - 1; x1 = Math.max(...pts.map((p) => p[0])) + 1;
     y0 = Math.min(...pts.map((p) => p[1])) - 1; y1 = Math.max(...pts.map((p) => p[1])) + 1;
   }
+  // the canvas as tall as the area's aspect needs (200..MAP_MAX_H px): no empty band under a wide area
+  const fitH = Math.round(m.t + m.b + ((MAP_W - m.l - m.r) * (y1 - y0)) / (x1 - x0));
+  const [ctx, W, H] = prepCanvas(canvas, MAP_W, Math.max(200, Math.min(MAP_MAX_H, fitH)));
   const k = Math.min((W - m.l - m.r) / (x1 - x0), (H - m.t - m.b) / (y1 - y0));
   const pw = k * (x1 - x0), ph = k * (y1 - y0), px = m.l, py = m.t;
   const X = (x) => px + (x - x0) * k, Y = (y) => py + ph - (y - y0) * k;
@@ -352,7 +354,7 @@ function drawMap(veh) {
 
 function drawCurves(veh) {
   const canvas = $(veh.el, ".curves");
-  const [ctx, W, H] = prepCanvas(canvas);
+  const [ctx, W, H] = prepCanvas(canvas, CURVES_W, CURVES_H);
   const m = { l: 44, r: 34, t: 16, b: 22 };
   const hist = veh.history.filter((h) => h.step !== null && h.step !== undefined);
   if (!hist.length) return;
