@@ -85,7 +85,7 @@ def steps_messages(run_dir: Path, lines: list[str]) -> list[dict[str, Any] | Bad
     records: list[tuple[int, list[float], dict[str, Any]]] = []
     for n, line in enumerate(lines, 1):
         try:
-            rec = json.loads(line)
+            rec = json.loads(line, parse_constant=lambda _name: None)  # NaN/Infinity: not known
             records.append((int(rec["step"]) + 1, [float(c) for c in rec["position_m"]], rec))
         except (ValueError, KeyError, TypeError, AttributeError) as exc:
             out.append(BadMessage(f"{STEPS_FILE} line {n}: {type(exc).__name__} {str(exc)[:80]}"))

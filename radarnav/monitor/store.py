@@ -104,6 +104,12 @@ class StateStore:
         """A decoded state (``text``: its JSON, forwarded as it is; built when None)."""
         now = time.time() if received_unix_s is None else received_unix_s
         vid = str(msg["vehicle_id"])
+        if text is None:
+            try:
+                text = json.dumps(msg, allow_nan=False)
+            except (TypeError, ValueError) as exc:  # a replayed line with NaN or a foreign type
+                self.count_bad(vid, BadMessage(f"not JSON-safe: {exc}"), now)
+                return
         v = self._vehicle(vid)
         old = v.state
         restarted = old is not None and (
@@ -118,7 +124,7 @@ class StateStore:
             v.history.append(entry)
             del v.history[:-HISTORY_MAX]
         v.state, v.received_unix_s = msg, now
-        v.state_json = text if text is not None else json.dumps(msg, allow_nan=False)
+        v.state_json = text
         v.counters.accepted += 1
         head = {"type": "state", "vehicle_id": vid, "received_unix_s": now, "restarted": restarted}
         tail = json.dumps(v.counters.as_dict())

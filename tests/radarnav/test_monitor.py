@@ -183,8 +183,8 @@ def _steps_run(run: Path, n: int) -> Path:
 
 def test_replay_of_an_offline_run_plays_its_steps_without_a_map(tmp_path: Path) -> None:
     run = _steps_run(tmp_path / "sim", 4)
-    with (run / "steps.jsonl").open("a") as f:
-        f.write("{broken\n")
+    text = (run / "steps.jsonl").read_text().replace('"planned_pd": 0.5', '"planned_pd": NaN', 1)
+    (run / "steps.jsonl").write_text(text + "{broken\n")
     with MonitorThread(monitor_args(replay=run, speed=40.0)) as mon:
         wait_until(lambda: mon.api_state()["totals"]["accepted"] == 5, 10.0, "the whole replay")
         snap = mon.api_state(history=True)
@@ -195,6 +195,7 @@ def test_replay_of_an_offline_run_plays_its_steps_without_a_map(tmp_path: Path) 
     assert v["state"]["q_moves"] == {"+x": 3.0, "-x": None, "+y": 1.0, "-y": 0.5}
     assert v["state"]["trajectory_m"][0] == [1.0, 4.5] and len(v["state"]["trajectory_m"]) == 5
     assert [h["step"] for h in v["history"]] == [0, 1, 2, 3, 4]
+    assert [h["planned_pd"] for h in v["history"]] == [None, None, 0.5, 0.5, 0.5]  # NaN: not known
     assert v["history"][0]["pose_m"] == [1.0, 4.5] and v["history"][1]["pose_m"] == [2.0, 4.5]
     assert snap["vehicles"]["?"]["counters"]["bad"] == 1
     assert "steps.jsonl line 5" in snap["vehicles"]["?"]["counters"]["last_error"]
