@@ -27,6 +27,7 @@ from pymavlink import mavutil
 from planner.protocol.zenoh_config import client_config, open_session
 from radarnav.bundled_sim import SimHandle, bundled_sim
 from sim.faults.client import inject_fault
+from tests.forked_daemon import start_forked_daemon
 from tests.live_helpers import (
     DEFAULT,
     ROOT,
@@ -315,7 +316,10 @@ def test_sigkill_20_times_at_random_steps(tmp_path: Path) -> None:
     Why 20: the 20 sorted targets of seed 2026 hit 10 of the 12 steps, 7 of them more than once, so
     lives are killed both mid-mission and right after re-engaging (a repeat kills the first move of
     a life that resumed at that step); the 0-0.3 s delays fall anywhere in a step at the rig's speedup
-    (a hop is ~0.3 s of wall time at 5): in the move, the scan, the step-log line, the checkpoint."""
+    (a hop is ~0.3 s of wall time at 5): in the move, the scan, the step-log line, the checkpoint.
+    The 20 killed lives are forked from a process that has imported the daemon already
+    (``tests.forked_daemon``: own processes, same code, arguments and log, without the seconds of
+    import of each start); the last life, which completes the mission, is started as a plain child."""
     rng = np.random.default_rng(2026)
     targets = np.sort(rng.integers(0, 12, size=20))
     with rig(tmp_path) as r:
@@ -323,7 +327,7 @@ def test_sigkill_20_times_at_random_steps(tmp_path: Path) -> None:
         for target in targets:
             resumable += (r.out / "checkpoint.json").exists()
             engaged = r.log().count("OFFBOARD confirmed")
-            d = r.daemon()
+            d = start_forked_daemon(DEFAULT, r.sim.mavlink, r.sim.zenoh, r.out, 0)
             deadline = time.monotonic() + 60
             while r.log().count("OFFBOARD confirmed") <= engaged or len(steps(r.out)) < target:
                 assert d.poll() is None and time.monotonic() < deadline, r.log()
