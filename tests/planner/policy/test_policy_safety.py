@@ -10,7 +10,7 @@ from sim.offline import run_episode
 from tests.policy_helpers import random_world, world_mission
 
 N_WORLDS = 500
-CHUNKS = 4
+CHUNKS = 8  # parallel workers share the chunks out; fine enough that none runs on alone at the end
 POLICIES = ("lookahead", "greedy", "sweep", "random", "frontier", "fixed:T2")
 
 
