@@ -6,7 +6,9 @@ publisher here puts ``N`` real state messages (the format's encoder, built befor
 ``RATE_HZ``, after ``WARMUP`` untimed ones. Latency is measured two ways, both on this machine's
 clock: in headless Chromium, the page's hook (``window.radarnavMonitor.updates``: ``Date.now()``
 after the map, bars and curves are drawn) minus the ``time.time()`` just before the put; and at a
-WebSocket client in this process (the receive time minus the same put time). Targets (issue 13):
+WebSocket client in this process (the receive time minus the same put time). Then from the daemon
+itself: ``radarnav replay default --monitor`` (speedup 20) with the browser on its page, from each
+state's ``time_unix_s`` (taken on the daemon's step loop) to the page's update. Targets (issue 13):
 median <= 200 ms, message <= 50 kB at 100 x 100.
 """
 
@@ -18,6 +20,7 @@ import json
 import statistics
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Iterator
@@ -102,6 +105,30 @@ def _stats_ms(delays_s: list[float]) -> dict[str, Any]:
     }
 
 
+def _daemon_to_page(driver: Any) -> dict[str, Any]:
+    """``radarnav replay default --monitor``: from the daemon's state (its ``time_unix_s``, taken on the
+    step loop) to the page's update, through the daemon's publisher thread, Zenoh and the monitor."""
+    with tempfile.TemporaryDirectory() as tmp:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "radarnav", "replay", "default", "--speedup", "20", "--out",
+             str(Path(tmp) / "run"), "--monitor", "127.0.0.1:0"],
+            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL, text=True,
+        )  # fmt: skip
+        try:
+            assert proc.stdout is not None
+            line = proc.stdout.readline()
+            if not line.startswith("monitor: "):
+                raise RuntimeError(f"radarnav replay --monitor printed {line!r}")
+            driver.get(line.split()[1])
+            proc.wait(timeout=300)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(timeout=10)
+    ups = driver.execute_script("return window.radarnavMonitor.updates")
+    return _stats_ms([u["rendered_unix_ms"] / 1000.0 - u["time_unix_s"] for u in ups if u["time_unix_s"]])
+
+
 def run() -> dict[str, Any]:
     sizes = {
         f"{nx}x{ny}": len(state_payload(5, nx=nx, ny=ny, cell_m=c, trajectory_len=TRAJECTORY_POINTS))
@@ -151,6 +178,7 @@ def run() -> dict[str, Any]:
             if driver is not None:
                 for u in driver.execute_script("return window.radarnavMonitor.updates"):
                     rendered[(u["vehicle_id"], u["step"])] = u["rendered_unix_ms"] / 1000.0
+                out["daemon_state_to_page_replay_default"] = _daemon_to_page(driver)
         for nx, ny, _c in GRIDS:
             vid = f"bench{nx}"
             keys = [(vid, k) for k in range(N)]
