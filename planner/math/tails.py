@@ -18,8 +18,8 @@ from scipy.special import _ufuncs  # the ncx2 tails scipy.stats.ncx2 calls (Boos
 
 
 def chi2_sf(x: np.ndarray | float, df: float) -> np.ndarray:
-    """P(chi^2_df > x) = ``scipy.stats.chi2.sf(x, df)``."""
-    return np.asarray(sc.chdtrc(df, x))
+    """P(chi^2_df > x) = ``scipy.stats.chi2.sf(x, df)`` (1 below x = 0, as there)."""
+    return np.where(np.asarray(x) < 0, 1.0, sc.chdtrc(df, x))
 
 
 def chi2_isf(p: np.ndarray | float, df: float) -> np.ndarray:
@@ -33,10 +33,11 @@ def chi2_ppf(p: np.ndarray | float, df: float) -> np.ndarray:
 
 
 def ncx2_sf(x: np.ndarray | float, df: float, nc: np.ndarray | float) -> np.ndarray:
-    """P(chi'^2_df(nc) > x) for nc > 0 = ``scipy.stats.ncx2.sf(x, df, nc)`` (1 at and below x = 0, the
-    edge of the support, as there)."""
+    """P(chi'^2_df(nc) > x) for nc > 0 = ``scipy.stats.ncx2.sf(x, df, nc)`` (1 at and below x = 0, 0 at
+    x = inf: the edges of the support, as there)."""
+    x = np.asarray(x)
     with np.errstate(over="ignore"):  # as scipy.stats.ncx2 (scipy gh-17432)
-        return np.where(np.asarray(x) > 0, _ufuncs._ncx2_sf(x, df, nc), 1.0)
+        return np.where(x <= 0, 1.0, np.where(x == np.inf, 0.0, _ufuncs._ncx2_sf(x, df, nc)))
 
 
 def ncx2_isf(p: np.ndarray | float, df: float, nc: np.ndarray | float) -> np.ndarray:

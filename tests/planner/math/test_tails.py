@@ -52,6 +52,13 @@ def test_an_overflow_of_the_noncentral_tail_is_raised_as_by_scipy_stats() -> Non
             f()
 
 
+def test_below_the_support_and_nan_as_scipy_stats() -> None:
+    """x < 0: P(chi^2 > x) = 1; NaN stays NaN (the raw ufuncs give NaN and -0 there)."""
+    x = np.array([-1e9, -1.0, -0.0, 0.0, np.nan, np.inf])
+    np.testing.assert_array_equal(tails.chi2_sf(x, 200), stats.chi2.sf(x, 200))
+    np.testing.assert_array_equal(tails.ncx2_sf(x, 200, 30.0), stats.ncx2.sf(x, 200, 30.0))
+
+
 def test_normal_tail_equals_scipy_stats() -> None:
     np.testing.assert_array_equal(tails.norm_isf(PS), stats.norm.isf(PS))
     assert float(tails.norm_isf(1e-12)) == pytest.approx(7.034484, abs=1e-6)  # a table value
