@@ -163,6 +163,9 @@ function renderLink(veh) {
   const acc = link.scans_accepted, rej = link.scans_rejected;
   setBadge($(el, ".scans"), "scans " + (acc === undefined || acc === null ? "–" : acc + " ok / " + rej + " rejected"),
            acc === undefined || acc === null ? "" : rej > 0 ? "warn" : "ok");
+  const dropped = link.states_dropped, dEl = $(el, ".dropped");
+  dEl.hidden = dropped === undefined || dropped === null;
+  if (!dEl.hidden) setBadge(dEl, "states dropped " + dropped, dropped > 0 ? "warn" : "ok");
 }
 
 function renderQ(el, s) {
