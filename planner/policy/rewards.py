@@ -42,6 +42,7 @@ from planner.math.detector import LinkBudget, detection_probability, threshold
 from planner.math.entropy import entropy_of_logodds, sigmoid
 from planner.math.grid import Grid
 from planner.math.los import los_clear, los_crossings, transmittance, visible_cells
+from planner.math.los_table import OffsetRays
 from planner.math.radar import Pose, RadarConfig, footprint
 from planner.math.target_belief import TargetBelief
 from planner.policy.config import RewardConfig
@@ -108,6 +109,18 @@ def split_parts(
 
 
 POSITION_CACHE_ENTRIES = 256
+
+
+def _centre_cells(grid: Grid, pts: np.ndarray) -> np.ndarray | None:
+    """(i, j) of each point if every point is a cell centre (within 1e-9 m), else None."""
+    u = (pts[:, 0] - grid.x_min_m) / grid.cell_m
+    v = (pts[:, 1] - grid.y_min_m) / grid.cell_m
+    iu, iv = np.round(u), np.round(v)
+    if np.abs(u - iu).max() * grid.cell_m > 1e-9 or np.abs(v - iv).max() * grid.cell_m > 1e-9:
+        return None
+    return np.stack([iu, iv], axis=1).astype(np.int64)
+
+
 RAY_CACHE_CELLS = 20_000_000  # crossed cells kept over all cached positions (about 320 MB)
 
 
@@ -167,6 +180,8 @@ class RewardModel:
         # the LOS rays of one position to every hypothesis: about 16 bytes per crossed cell; bounded memory
         entries = int(max(8, min(POSITION_CACHE_ENTRIES, RAY_CACHE_CELLS // max(1, n_k * grid.nx))))
         self._rays: LruCache[tuple[float, float], TargetRays] = LruCache(entries)
+        self._hyp_cells = None if self.target_points_m is None else _centre_cells(grid, self.target_points_m)
+        self._offset_rays: OffsetRays | None = None
 
     # --- per-position cache ---------------------------------------------------------------
     def position(self, x_m: float, y_m: float) -> PositionData:
@@ -219,8 +234,13 @@ class RewardModel:
         tr = self._rays.get(key)
         if tr is None:
             pts = self.target_points_m
-            o = np.broadcast_to(np.array([x_m, y_m]), pts.shape)
-            ray, cells = los_crossings(self.grid, o, pts)
+            here = _centre_cells(self.grid, np.array([[x_m, y_m]]))
+            if self._hyp_cells is not None and here is not None:  # all on cell centres: the offset table
+                if self._offset_rays is None:
+                    self._offset_rays = OffsetRays(self.grid)
+                ray, cells = self._offset_rays.rays((int(here[0, 0]), int(here[0, 1])), self._hyp_cells)
+            else:
+                ray, cells = los_crossings(self.grid, np.broadcast_to(np.array([x_m, y_m]), pts.shape), pts)
             d = np.hypot(pts[:, 0] - x_m, pts[:, 1] - y_m)
             lam = np.asarray(self.link.noncentrality(d, True), dtype=float)
             contrast = detection_probability(lam, self.xi, self.link.n_samples) - self.pd_blocked

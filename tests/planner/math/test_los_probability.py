@@ -9,6 +9,7 @@ import pytest
 
 from planner.math.grid import Grid
 from planner.math.los import los_clear, los_clear_probability, los_crossings
+from planner.math.los_table import OffsetRays
 
 G = Grid(0.0, 5.0, 0.0, 4.0, 0.5)
 
@@ -49,3 +50,18 @@ def test_probability_is_the_product_over_crossed_cells() -> None:
     assert sorted(cells[ray == 1].tolist()) == [
         int(np.ravel_multi_index(G.index(0.0, y), G.shape)) for y in (1.0, 1.5, 2.0, 2.5, 3.0)
     ]
+
+
+@pytest.mark.parametrize("shape", [(5.0, 4.0), (3.0, 6.5)])
+def test_the_offset_table_gives_the_rays_of_the_traversal(shape: tuple[float, float]) -> None:
+    """Between cell centres the crossed cells depend only on the offset: the table equals
+    ``los_crossings`` from every cell to every cell."""
+    g = Grid(0.0, shape[0], 0.0, shape[1], 0.5)
+    table = OffsetRays(g)
+    ii, jj = np.meshgrid(np.arange(g.nx), np.arange(g.ny), indexing="ij")
+    cells = np.stack([ii.ravel(), jj.ravel()], axis=1)
+    pts = cells * 0.5
+    for i, j in cells:
+        r1, c1 = table.rays((int(i), int(j)), cells)
+        r2, c2 = los_crossings(g, np.broadcast_to(np.array([i, j]) * 0.5, pts.shape), pts)
+        assert np.array_equal(np.sort(r1 * g.n_cells + c1), r2 * g.n_cells + c2), (i, j)
