@@ -19,6 +19,7 @@ import argparse
 import json
 import os
 import re
+import resource
 import shutil
 import subprocess
 import sys
@@ -236,9 +237,16 @@ def _diff(work: Path, name: str) -> str:
     )
 
 
+def _children_cpu_s() -> float:
+    """User + system CPU seconds of this process's ended (waited-for) children and their children."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def run_module(module: Module, root: Path, max_children: int, keep: bool) -> dict[str, object]:
     """Mutate ``module`` in a scratch copy, run its tests against every mutant, return its counts."""
     started = time.monotonic()
+    cpu_started = _children_cpu_s()
     work = _scratch(module, root)
     try:
         globs = [_mangled(module, f) for f in module.functions]
@@ -274,6 +282,8 @@ def run_module(module: Module, root: Path, max_children: int, keep: bool) -> dic
             "other": {k: v for k, v in counts.items() if k not in ("killed", "timeout", "survived")},
             "killed_pct": round(100.0 * (killed + timeout) / scored, 1) if scored else None,
             "seconds": round(time.monotonic() - started, 1),
+            # CPU of mutmut and every process it ran (all waited for): the machine's load aside
+            "cpu_seconds": round(_children_cpu_s() - cpu_started, 1),
             "mutmut_exit": run.returncode,
             "mutmut_tail": run.stdout[-400:].split("\r")[-1] + run.stderr[-800:] if run.returncode else "",
             "survivors": survivors,
@@ -322,14 +332,14 @@ def markdown(rows: list[dict[str, Any]], reasons: dict[tuple[str, str], str] | N
     """The result table and the survivors of ``rows`` (summary entries) as docs/testing.md shows them,
     each survivor with its reason from ``reasons`` (``known_reasons``) or **reason needed**."""
     out = [
-        "| module | mutants | killed | timeout | survived | other | killed % | seconds |",
-        "|---|---|---|---|---|---|---|---|",
+        "| module | mutants | killed | timeout | survived | other | killed % | seconds | CPU seconds |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         other = ", ".join(f"{k} {v}" for k, v in r["other"].items()) or "-"
         out.append(
             f"| `{r['module']}` | {r['mutants']} | {r['killed']} | {r['timeout']} | {r['survived']} "
-            f"| {other} | {r['killed_pct']} | {r['seconds']} |"
+            f"| {other} | {r['killed_pct']} | {r['seconds']} | {r.get('cpu_seconds', '-')} |"
         )
     for r in rows:
         if not r["survivors"]:
@@ -386,7 +396,7 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(row)
         print(
             f"  {row['killed']} killed, {row['timeout']} timeout, {row['survived']} survived of "
-            f"{row['mutants']} ({row['killed_pct']} %) in {row['seconds']} s",
+            f"{row['mutants']} ({row['killed_pct']} %) in {row['seconds']} s ({row['cpu_seconds']} CPU s)",
             file=sys.stderr,
             flush=True,
         )

@@ -60,7 +60,9 @@ def test_survivors_are_named_and_carried_over_as_the_docs_list_them() -> None:
         "survivors": [{"mutant": "planner.safety.x_f__mutmut_3", "status": "survived", "diff": "-a\n+b"}],
     }  # fmt: skip
     fresh = markdown([row])
-    assert "| `planner/safety.py` | 3 | 1 | 1 | 1 | - | 66.7 | 1.0 |" in fresh
+    assert "| `planner/safety.py` | 3 | 1 | 1 | 1 | - | 66.7 | 1.0 | - |" in fresh  # no CPU seconds
+    with_cpu = markdown([{**row, "cpu_seconds": 2.5}])
+    assert "| `planner/safety.py` | 3 | 1 | 1 | 1 | - | 66.7 | 1.0 | 2.5 |" in with_cpu
     assert "- `f #3`: `a → b` — **reason needed**" in fresh
     # a reason written in the docs is carried over to the next run's list, even when the number moved
     doc = "- `f #7`: `a → b` — equivalent: the same value.\n"
