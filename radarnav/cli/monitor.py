@@ -11,10 +11,11 @@ import logging
 import math
 import signal
 import sys
+import time
 from pathlib import Path
 
 from planner.validation import ConfigError
-from radarnav.cli.common import add_zenoh_args, zenoh_config_from_args
+from radarnav.cli.common import add_zenoh_args, wait_seconds, zenoh_config_from_args
 
 log = logging.getLogger(__name__)
 
@@ -75,6 +76,7 @@ def is_loopback(host: str) -> bool:
 
 async def serve(args: argparse.Namespace, stop: asyncio.Event | None = None) -> int:
     """Run the server (and the subscription or the replay) until ``stop`` is set or SIGINT/SIGTERM."""
+    from radarnav.cli.run import StoppedWhileWaiting, wait_for_router
     from radarnav.monitor.replay_source import play, replay_files
     from radarnav.monitor.server import MonitorServer
     from radarnav.monitor.store import StateStore
@@ -104,8 +106,12 @@ async def serve(args: argparse.Namespace, stop: asyncio.Event | None = None) -> 
     sub = None
     replay_task = None
     try:
-        if conf is not None:
-            sub = await asyncio.to_thread(StateSubscriber, conf, store, loop)
+        if conf is not None:  # the router may start after the page: retried up to --wait-s
+            try:
+                session = await wait_for_router(conf, time.monotonic() + args.wait_s, stop.is_set)
+            except StoppedWhileWaiting:
+                return 0
+            sub = StateSubscriber(session, store, loop)
         print(f"{URL_PREFIX}{url}", flush=True)
         print(f"radarnav monitor: {store.source}; Ctrl-C stops", file=sys.stderr, flush=True)
         if args.replay is not None:
@@ -172,6 +178,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=speed,
         default=None,
         help=f"replay speed, 0 < X <= {SPEED_MAX:g} (default: 1, the recorded pace)",
+    )
+    p.add_argument(
+        "--wait-s",
+        type=wait_seconds,
+        default=30.0,
+        help="at start-up, wait this long for the Zenoh router before giving up (exit 2) (default: 30)",
     )
     p.add_argument(
         "--stale-s",

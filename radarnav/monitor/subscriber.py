@@ -15,7 +15,7 @@ from typing import Any
 
 import zenoh
 
-from planner.protocol.zenoh_config import KEY_PREFIX, open_session
+from planner.protocol.zenoh_config import KEY_PREFIX
 from radarnav.monitor.store import StateStore
 
 log = logging.getLogger(__name__)
@@ -25,12 +25,13 @@ STATE_KEYS = f"{KEY_PREFIX}/*/planner/state"
 
 
 class StateSubscriber:
-    """An open Zenoh session subscribed to ``STATE_KEYS``, feeding ``store`` on ``loop``."""
+    """A subscription to ``STATE_KEYS`` on an open Zenoh session (closed with it), feeding ``store`` on
+    ``loop``. A client session reconnects by itself when its router restarts; the subscription stays."""
 
-    def __init__(self, conf: zenoh.Config, store: StateStore, loop: asyncio.AbstractEventLoop) -> None:
+    def __init__(self, session: zenoh.Session, store: StateStore, loop: asyncio.AbstractEventLoop) -> None:
         self._store, self._loop = store, loop
         self.received = 0
-        self._session = open_session(conf)  # ConfigError if the router cannot be reached
+        self._session = session
         self._sub: Any = self._session.declare_subscriber(STATE_KEYS, self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:

@@ -75,7 +75,7 @@ def state_payload(
 def monitor_args(**kw: Any) -> argparse.Namespace:
     base: dict[str, Any] = dict(
         zenoh_connect=[], zenoh_listen=[], zenoh_mode=None, zenoh_config=None,
-        http=("127.0.0.1", 0), replay=None, speed=1.0, stale_s=3.0,
+        http=("127.0.0.1", 0), replay=None, speed=1.0, stale_s=3.0, wait_s=5.0,
     )  # fmt: skip
     return argparse.Namespace(**(base | kw))
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import json
 import socket
+import threading
 import time
 import urllib.error
 import urllib.request
@@ -16,7 +17,7 @@ from typing import Any
 import aiohttp
 import pytest
 
-from planner.protocol.zenoh_config import planner_state_key
+from planner.protocol.zenoh_config import free_tcp_port, open_router, planner_state_key
 from radarnav.cli import main
 from radarnav.monitor.server import STATIC_DIR
 from radarnav.monitor.store import PAGE_QUEUE_MAX, StateStore
@@ -94,6 +95,39 @@ def test_each_bad_payload_is_counted_with_a_reason_naming_it(payload: bytes, kin
     assert (c.bad, c.unsupported) == ((1, 0) if kind == "bad" else (0, 1))
     assert c.last_error is not None and word.lower() in c.last_error.lower(), c.last_error
     assert store.vehicles["uav1"].state is None
+
+
+def test_the_monitor_waits_for_a_late_router_and_resumes_after_a_router_restart() -> None:
+    port = free_tcp_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    routers: list[Any] = []
+    late = threading.Timer(1.0, lambda: routers.append(open_router(port=port)[0]))
+    late.start()  # the page is started first, the router a second later
+    t0 = time.monotonic()
+    try:
+        with MonitorThread(monitor_args(zenoh_connect=[ep], wait_s=20.0)) as mon:
+            waited_s = time.monotonic() - t0
+            assert waited_s >= 0.9, f"the monitor printed its URL {waited_s:.2f} s in, before the router"
+            late.join()
+            for round_ in range(2):
+                with zenoh_client(ep) as pub:
+                    time.sleep(0.5)
+                    n = mon.api_state()["totals"]["accepted"]
+
+                    def more(pub: Any = pub, n: int = n, k: int = round_) -> bool:
+                        pub.put(planner_state_key("uav1"), state_payload(k + 1))
+                        return bool(mon.api_state()["totals"]["accepted"] > n)
+
+                    wait_until(more, 15.0, f"a state through router {round_ + 1}", step_s=0.3)
+                if round_ == 0:  # the router restarts on the same port
+                    routers.pop().close()
+                    time.sleep(1.0)
+                    routers.append(open_router(port=port)[0])
+            assert mon.api_state()["vehicles"]["uav1"]["state"]["step"] == 2
+    finally:
+        late.cancel()
+        for r in routers:
+            r.close()
 
 
 async def _ws_session(url: str, steps_to_push: list[bytes], pub: Any, key: str) -> list[dict[str, Any]]:
