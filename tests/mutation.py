@@ -388,8 +388,9 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 2
     chosen = [known[m] for m in args.modules] if args.modules else list(MODULES)
-    summary: dict[str, object] = {"tool": "mutmut", "modules": []}
     rows: list[dict[str, object]] = []
+    summary: dict[str, object] = {"tool": "mutmut", "modules": rows}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
     for module in chosen:
         print(f"mutating {module.path} ...", file=sys.stderr, flush=True)
         row = run_module(module, REPO_ROOT, args.max_children, args.keep)
@@ -400,9 +401,8 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
             flush=True,
         )
-    summary["modules"] = rows
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        # after every module: a run stopped midway keeps the modules it finished
+        args.out.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     print(json.dumps(summary, indent=2))
     return 0
 
