@@ -134,7 +134,12 @@ function renderCounters(veh) {
 
 function renderTotals() {
   let refused = 0;
-  for (const v of vehicles.values()) if (v.counters) refused += v.counters.bad + v.counters.unsupported;
+  const steps = [];
+  for (const [vid, v] of vehicles) {
+    if (v.counters) refused += v.counters.bad + v.counters.unsupported;
+    if (v.state) steps.push(vid + " " + v.state.step + "/" + v.state.steps);
+  }
+  document.title = "radarnav monitor" + (steps.length ? " – " + steps.join(", ") : ""); // the tab shows progress
   setBadge(document.getElementById("bad-total"), "refused: " + refused, refused ? "bad" : "ok");
 }
 
