@@ -36,6 +36,7 @@ def _shared_model(
     plugin: str,
     detection: str,
     target_points_m: tuple[tuple[float, float], ...] | None,
+    los_prior: float | None,
 ) -> RewardModel:
     return RewardModel(
         grid,
@@ -50,6 +51,7 @@ def _shared_model(
         plugin=plugin,
         detection=detection,
         target_points_m=None if target_points_m is None else np.asarray(target_points_m, dtype=float),
+        los_prior=los_prior,
     )
 
 
@@ -72,6 +74,7 @@ def reward_model(mission: Mission) -> RewardModel:
         p.plugin,
         p.detection,
         points,
+        p.los_prior,
     )
 
 

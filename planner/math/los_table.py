@@ -34,11 +34,26 @@ class OffsetRays:
         counts = np.bincount(ray, minlength=self.wx * self.wy)
         self.indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
 
+    def offsets(self, cell: tuple[int, int], targets: np.ndarray) -> np.ndarray:
+        """Row of the table of each target cell (K, 2) seen from ``cell``."""
+        pi, pj = cell
+        out: np.ndarray = (targets[:, 0] - pi + self.grid.nx - 1) * self.wy + (
+            targets[:, 1] - pj + self.grid.ny - 1
+        )
+        return out
+
+    def distances_m(self) -> np.ndarray:
+        """Distance of each table row's offset, in metres."""
+        ii, jj = np.meshgrid(np.arange(self.wx), np.arange(self.wy), indexing="ij")
+        di, dj = ii.ravel() - (self.grid.nx - 1), jj.ravel() - (self.grid.ny - 1)
+        out: np.ndarray = np.hypot(di, dj) * self.grid.cell_m
+        return out
+
     def rays(self, cell: tuple[int, int], targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(target index, flat cell) of the rays from ``cell`` to the target cells ``targets`` (K, 2)."""
         pi, pj = cell
         ny = self.grid.ny
-        off = (targets[:, 0] - pi + self.grid.nx - 1) * self.wy + (targets[:, 1] - pj + ny - 1)
+        off = self.offsets(cell, targets)
         starts, lengths = self.indptr[off], self.indptr[off + 1] - self.indptr[off]
         total = int(lengths.sum())
         ray = np.repeat(np.arange(len(targets)), lengths)

@@ -47,6 +47,13 @@ class PolicyConfig(BaseModel):
         "levels", description="look-ahead search: exact speed-ups (E.5) or the brute-force reference"
     )
     prune: bool = Field(True, description="branch-and-bound (exact)")
+    los_prior: float | None = Field(
+        None,
+        gt=0.0,
+        lt=1.0,
+        description="belief detection: occupancy probability of a never-observed cell in the expected "
+        "LOS (D.5); null: its belief b = 0.5",
+    )
     detection: Literal["belief", "paper"] = Field(
         "belief",
         description="detection reward: belief = 1 - P_e with expected LOS over the target belief (D.5); "

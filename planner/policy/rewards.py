@@ -153,6 +153,7 @@ class RewardModel:
         plugin: str = "mean",
         detection: str = "paper",
         target_points_m: np.ndarray | None = None,
+        los_prior: float | None = None,
     ) -> None:
         self.grid = grid
         self.radar = radar
@@ -174,6 +175,7 @@ class RewardModel:
         if detection not in ("belief", "paper"):
             raise ValueError(f"detection = {detection!r}: not 'belief' or 'paper'")
         self.detection = detection
+        self.los_prior = los_prior
         #: the location hypotheses of the target belief (fixed per mission; only their weights change)
         self.target_points_m = None if target_points_m is None else np.asarray(target_points_m, dtype=float)
         n_k = 0 if self.target_points_m is None else len(self.target_points_m)
@@ -182,6 +184,7 @@ class RewardModel:
         self._rays: LruCache[tuple[float, float], TargetRays] = LruCache(entries)
         self._hyp_cells = None if self.target_points_m is None else _centre_cells(grid, self.target_points_m)
         self._offset_rays: OffsetRays | None = None
+        self._lam_by_offset = self._contrast_by_offset = np.zeros(0)
 
     # --- per-position cache ---------------------------------------------------------------
     def position(self, x_m: float, y_m: float) -> PositionData:
@@ -236,17 +239,39 @@ class RewardModel:
             pts = self.target_points_m
             here = _centre_cells(self.grid, np.array([[x_m, y_m]]))
             if self._hyp_cells is not None and here is not None:  # all on cell centres: the offset table
-                if self._offset_rays is None:
-                    self._offset_rays = OffsetRays(self.grid)
-                ray, cells = self._offset_rays.rays((int(here[0, 0]), int(here[0, 1])), self._hyp_cells)
+                tab = self._table()
+                cell = (int(here[0, 0]), int(here[0, 1]))
+                ray, cells = tab.rays(cell, self._hyp_cells)
+                off = tab.offsets(cell, self._hyp_cells)
+                lam, contrast = self._lam_by_offset[off], self._contrast_by_offset[off]
             else:
                 ray, cells = los_crossings(self.grid, np.broadcast_to(np.array([x_m, y_m]), pts.shape), pts)
-            d = np.hypot(pts[:, 0] - x_m, pts[:, 1] - y_m)
-            lam = np.asarray(self.link.noncentrality(d, True), dtype=float)
-            contrast = detection_probability(lam, self.xi, self.link.n_samples) - self.pd_blocked
+                d = np.hypot(pts[:, 0] - x_m, pts[:, 1] - y_m)
+                lam = np.asarray(self.link.noncentrality(d, True), dtype=float)
+                contrast = detection_probability(lam, self.xi, self.link.n_samples) - self.pd_blocked
             tr = TargetRays(ray, cells, lam, contrast)
             self._rays.put(key, tr)
         return tr
+
+    def _table(self) -> OffsetRays:
+        """The offset table of the grid with lambda and P_D,clear - P_D,bl per offset (built once)."""
+        if self._offset_rays is None:
+            tab = OffsetRays(self.grid)
+            self._lam_by_offset = np.asarray(self.link.noncentrality(tab.distances_m(), True), dtype=float)
+            pd = detection_probability(self._lam_by_offset, self.xi, self.link.n_samples)
+            self._contrast_by_offset = pd - self.pd_blocked
+            self._offset_rays = tab
+        return self._offset_rays
+
+    def los_occupancy(self, logodds: np.ndarray) -> np.ndarray:
+        """The occupancy probabilities the expected LOS uses (D.5): b_i, and ``los_prior`` for a cell
+        never updated (log-odds exactly 0) when it is set."""
+        lo = np.asarray(logodds, dtype=float).ravel()
+        b = sigmoid(lo)
+        if self.los_prior is None:
+            return b
+        out: np.ndarray = np.where(lo == 0.0, self.los_prior, b)
+        return out
 
     def los_probability(self, x_m: float, y_m: float, b_flat: np.ndarray) -> np.ndarray:
         """P_LOS from (x, y) to every hypothesis on the occupancy probabilities ``b_flat`` (C.5)."""
@@ -284,7 +309,7 @@ class RewardModel:
                 f"target belief has {target.n_hypotheses} hypotheses, "
                 f"the reward model {len(self.target_points_m)}"
             )
-        epd = self.expected_pd(positions, sigmoid(lo.ravel()), target)
+        epd = self.expected_pd(positions, self.los_occupancy(lo), target)
         p1 = target.p_present
         return p1 * epd + (1.0 - p1) * (1.0 - self.pfa)
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.math.entropy import sigmoid
 from planner.math.target_belief import TargetBelief, error_probability
 from planner.math.target_belief import update as update_target
 from planner.policy.rewards import RewardModel
@@ -22,7 +21,7 @@ def planned_pd(
     lo = np.asarray(logodds, dtype=float)
     if target is None or model.detection == "paper":
         return float(model.detection_reward([here], lo > 0.0)[0])
-    return float(model.expected_pd([here], sigmoid(lo.ravel()), target)[0])
+    return float(model.expected_pd([here], model.los_occupancy(lo), target)[0])
 
 
 def target_step(
@@ -42,5 +41,5 @@ def target_step(
     if stat is None:
         return target, p_error
     rays = model.target_rays(*position_m)
-    p_clear = model.los_probability(*position_m, sigmoid(np.asarray(logodds_after, dtype=float).ravel()))
+    p_clear = model.los_probability(*position_m, model.los_occupancy(logodds_after))
     return update_target(target, float(stat), rays.lam, model.link.n_samples, p_clear), p_error
