@@ -12,9 +12,11 @@
 (c) Mission validation never raises anything but ``ConfigError`` for arbitrary YAML-ish data
     (recursive dicts / lists / scalars, mutations of a valid mission, raw text through a file).
 
-Examples actually run are counted per test, printed (``pytest -s``) and written to
-``<pytest basetemp>/property_counts.json``. The defects these generators found in other modules are
-fixed and kept fixed by the regression tests at the end.
+Examples actually run are counted per test, each test checks it ran its budget (``BUDGET``: together
+more than 10 000), and the counts are printed (``pytest -s``) and written to
+``<pytest basetemp>/property_counts.json`` (per test worker: the tests spread over the workers).
+The defects these generators found in other modules are fixed and kept fixed by the regression tests
+at the end.
 """
 
 from __future__ import annotations
@@ -47,9 +49,7 @@ from sim.sensors import WorldSensors
 from sim.world import World
 from tests.paths import REPO_ROOT
 
-#: One xdist group: ``test_zz_property_budget_was_met`` adds up the cases the tests above it ran in
-#: this process, so the whole module runs on one worker, in order.
-pytestmark = [pytest.mark.timeout(600), pytest.mark.xdist_group("properties")]
+pytestmark = [pytest.mark.timeout(600)]
 
 REPO = REPO_ROOT
 POLICIES = ("lookahead", "greedy", "random", "sweep", "frontier")
@@ -86,6 +86,34 @@ def report_counts(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
 
 def count(name: str) -> None:
     COUNTS[name] += 1
+
+
+#: test -> (its counter, the cases it must bring to its check): its ``max_examples`` less 10 % (room
+#: for hypothesis stopping short on a small search space). Each test checks its own budget (``budget``
+#: below), so the tests need not share a worker; the budgets add up to more than ``MIN_TOTAL``.
+BUDGET: dict[str, tuple[str, int]] = {
+    "test_policy_decision_through_the_guard_is_always_safe": ("policy_guard", 4500),
+    "test_guard_alone_never_returns_an_unsafe_setpoint": ("guard", 2700),
+    "test_offline_episode_never_enters_an_occupied_cell_or_leaves_the_area": ("episode", 1350),
+    "test_guarded_live_loop_never_flies_into_belief_or_truth": ("live_loop", 810),
+    "test_belief_stays_finite_and_clamped_for_any_valid_scan": ("estimator", 2700),
+    "test_invalid_scan_raises_scan_error_and_leaves_the_belief_unchanged": ("estimator_invalid", 540),
+    "test_mission_validation_raises_only_config_error_for_arbitrary_data": ("mission_arbitrary", 2250),
+    "test_mutated_valid_mission_raises_only_config_error": ("mission_mutated", 2250),
+    "test_load_mission_from_a_file_raises_only_config_error": ("mission_file", 720),
+}
+
+
+@pytest.fixture(autouse=True)
+def budget(request: pytest.FixtureRequest) -> Iterator[None]:
+    """After a property test that passed: at least its budget of cases reached the property check."""
+    entry = BUDGET.get(request.node.originalname)
+    before, failed = COUNTS[entry[0]] if entry else 0, request.session.testsfailed
+    yield
+    if entry is not None and request.session.testsfailed == failed:  # a failure is reported already
+        name, need = entry
+        ran = COUNTS[name] - before
+        assert ran >= need, f"{request.node.originalname}: {ran} cases reached the check, fewer than {need}"
 
 
 # --- strategies: grids, beliefs, missions ---------------------------------------------------------
@@ -650,11 +678,13 @@ def test_load_mission_from_a_file_raises_only_config_error(mission_dir: Path, te
 
 
 def test_zz_property_budget_was_met() -> None:
-    """Runs last in this module: the cases above add up to at least 10 000 (when all of them ran)."""
-    names = {"policy_guard", "guard", "episode", "live_loop", "estimator", "estimator_invalid"}
-    names |= {"mission_arbitrary", "mission_mutated", "mission_file"}
-    if names <= COUNTS.keys():  # else only part of the module was selected (-k)
-        assert sum(COUNTS.values()) >= MIN_TOTAL, dict(COUNTS)
+    """The property tests' budgets (each checked by its own test, ``budget``) add up to at least
+    10 000 cases, and every property test of this module has one."""
+    assert sum(need for _, need in BUDGET.values()) >= MIN_TOTAL, BUDGET
+    given_tests = {n for n, f in globals().items() if n.startswith("test_") and hasattr(f, "hypothesis")}
+    assert given_tests == BUDGET.keys(), given_tests ^ BUDGET.keys()
+    counters = [c for c, _ in BUDGET.values()]
+    assert len(set(counters)) == len(counters), counters  # one counter per test
 
 
 # --- regression tests for the defects these generators found (all fixed) ---------------------------------
