@@ -3,6 +3,10 @@
 Real parts only: ``radarnav sim`` and ``radarnav run`` as child processes on free loopback ports, the
 faults produced by the sim's switches (``radarnav/<id>/sim/fault``) or by the operating system
 (SIGKILL, an unwritable checkpoint). docs/reliability.md lists each fault with the test below.
+The rig's daemons are forked from a fork server that has imported ``radarnav run`` already
+(``tests.forked_daemon``: their own processes, the same code, arguments and log, without the seconds
+of import of each start); the Zenoh router test, the corrupt-checkpoint test and the last life of the
+SIGKILL test start it as a plain child.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ from pymavlink import mavutil
 from planner.protocol.zenoh_config import client_config, open_session
 from radarnav.bundled_sim import SimHandle, bundled_sim
 from sim.faults.client import inject_fault
-from tests.forked_daemon import start_forked_daemon
+from tests.forked_daemon import ForkedDaemon, start_forked_daemon
 from tests.live_helpers import (
     DEFAULT,
     ROOT,
@@ -45,6 +49,8 @@ WORLD = ROOT / "missions" / "worlds" / "paper-room.yaml"
 SPEEDUP = 5.0
 VID = "uav1"
 EXIT_ABORTED = 3
+#: A daemon of the rig: a forked one (``tests.forked_daemon``) or a plain child process.
+Daemon = subprocess.Popen[bytes] | ForkedDaemon
 
 
 @dataclass
@@ -60,20 +66,23 @@ class Rig:
     def log(self) -> str:
         return self.log_path.read_text() if self.log_path.exists() else ""
 
-    def daemon(self, *extra: str) -> subprocess.Popen[bytes]:
-        return start_daemon(DEFAULT, self.sim.mavlink, self.sim.zenoh, self.out, 0, *extra)
+    def daemon(self, *extra: str, forked: bool = True) -> Daemon:
+        """``radarnav run`` on the rig: forked from the preloaded fork server (``tests.forked_daemon``),
+        or with ``forked=False`` a plain child that imports everything itself."""
+        start = start_forked_daemon if forked else start_daemon
+        return start(DEFAULT, self.sim.mavlink, self.sim.zenoh, self.out, 0, *extra)
 
     def fault(self, **params: Any) -> dict[str, Any]:
         return inject_fault(self.session, VID, **params)
 
-    def wait_steps(self, n: int, proc: subprocess.Popen[bytes], timeout_s: float = 120) -> None:
+    def wait_steps(self, n: int, proc: Daemon, timeout_s: float = 120) -> None:
         deadline = time.monotonic() + timeout_s
         while len(steps(self.out)) < n:
             assert proc.poll() is None, self.log()
             assert time.monotonic() < deadline, f"no step {n} within {timeout_s} s\n{self.log()}"
             time.sleep(0.02)
 
-    def finish(self, proc: subprocess.Popen[bytes], timeout_s: float = 180) -> int:
+    def finish(self, proc: Daemon, timeout_s: float = 180) -> int:
         try:
             return proc.wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
@@ -317,9 +326,8 @@ def test_sigkill_20_times_at_random_steps(tmp_path: Path) -> None:
     lives are killed both mid-mission and right after re-engaging (a repeat kills the first move of
     a life that resumed at that step); the 0-0.3 s delays fall anywhere in a step at the rig's speedup
     (a hop is ~0.3 s of wall time at 5): in the move, the scan, the step-log line, the checkpoint.
-    The 20 killed lives are forked from a process that has imported the daemon already
-    (``tests.forked_daemon``: own processes, same code, arguments and log, without the seconds of
-    import of each start); the last life, which completes the mission, is started as a plain child."""
+    The 20 killed lives are forked (see the module); the last one, which completes the mission, is a
+    plain child."""
     rng = np.random.default_rng(2026)
     targets = np.sort(rng.integers(0, 12, size=20))
     with rig(tmp_path) as r:
@@ -327,7 +335,7 @@ def test_sigkill_20_times_at_random_steps(tmp_path: Path) -> None:
         for target in targets:
             resumable += (r.out / "checkpoint.json").exists()
             engaged = r.log().count("OFFBOARD confirmed")
-            d = start_forked_daemon(DEFAULT, r.sim.mavlink, r.sim.zenoh, r.out, 0)
+            d = r.daemon()
             deadline = time.monotonic() + 60
             while r.log().count("OFFBOARD confirmed") <= engaged or len(steps(r.out)) < target:
                 assert d.poll() is None and time.monotonic() < deadline, r.log()
@@ -336,7 +344,7 @@ def test_sigkill_20_times_at_random_steps(tmp_path: Path) -> None:
             d.send_signal(signal.SIGKILL)
             d.wait(timeout=10)
         resumable += (r.out / "checkpoint.json").exists()
-        assert r.finish(r.daemon()) == 0, r.log()
+        assert r.finish(r.daemon(forked=False)) == 0, r.log()
         assert r.log().count("resumed from checkpoint") == resumable >= 19
     r.assert_complete_and_offline()
 
