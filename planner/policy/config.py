@@ -81,6 +81,7 @@ class PolicyConfig(BaseModel):
 #: detection (D.5) with the target belief, horizon and discount chosen by the evaluation there.
 DEFAULT_HORIZON = 6
 DEFAULT_GAMMA = 0.89
+DEFAULT_LOS_PRIOR = 0.2
 
 
 def lookahead_preset(
@@ -101,5 +102,6 @@ def lookahead_preset(
             epsilon=epsilon,
             hover=hover,
             detection="belief",
+            los_prior=DEFAULT_LOS_PRIOR,
         )
     raise ValueError(f"preset = {preset!r}: not 'default' or 'paper'")
