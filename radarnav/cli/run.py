@@ -101,6 +101,8 @@ async def _run_daemon(args: argparse.Namespace) -> int:
     from planner.mission import load_mission
     from planner.protocol.endpoints import Endpoint, EndpointError
     from planner.protocol.scan_plausibility import ScanLimits
+    from planner.report.map_export import export_map
+    from planner.report.run_report import write_report
     from planner.service.checkpoint import CheckpointError
     from planner.service.daemon import MissionDaemon
     from planner.service.mavlink_link import MavlinkLink
@@ -188,10 +190,6 @@ async def _run_daemon(args: argparse.Namespace) -> int:
         records = [r.as_dict() for r in agent.records]
         live = {"status": result.status, "reason": result.reason, "counters": result.counters}
         report_error = None
-        # the report's modules (matplotlib) only now: a daemon's start does not wait for them
-        from planner.report.map_export import export_map
-        from planner.report.run_report import write_report
-
         try:  # every file atomic: a full disk or a vanished --out leaves no 0-byte or torn file
             write_report(out, mission, args.seed, records, agent.belief, live, figure_output(args))
             export_map(out, "map", mission.grid, agent.belief.belief, mission.flight.origin_ned_m)
