@@ -197,7 +197,7 @@ def run(seeds: int = 4, eval_seeds: int = 5) -> dict[str, Any]:
         for h in sorted({4, DEFAULT_HORIZON}):
             out[f"belief_T{h}_paper_{label}"] = _belief_latency(m, states, h)
     big_u = _preset(big_mission, {"prior": "uniform"})
-    big_states = _belief_states(big_u.model_copy(update={"steps": 6}), big_world, range(1))
+    big_states = _belief_states(big_u.model_copy(update={"steps": 4}), big_world, range(1))
     out["belief_T4_100x100_1m_uniform"] = _belief_latency(big_u, big_states, 4)
 
     paths = [str(p) for p in sorted(MISSIONS.glob("paper-*.yaml"))]
