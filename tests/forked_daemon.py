@@ -15,16 +15,34 @@ multiprocessing's forkserver first), the child imports the daemon itself: slower
 
 from __future__ import annotations
 
+import importlib
 import multiprocessing
 import os
 import subprocess
 import sys
 from pathlib import Path
 
-import planner.service.daemon  # noqa: F401  (preloaded by the fork server)
 import radarnav.cli
-import radarnav.cli.run  # noqa: F401
 
+#: What ``radarnav run`` imports before it reaches the vehicle (radarnav/cli/run.py), preloaded.
+PRELOAD = (
+    "planner.mission",
+    "planner.protocol.endpoints",
+    "planner.protocol.scan_plausibility",
+    "planner.protocol.zenoh_config",
+    "planner.report.map_export",
+    "planner.report.run_report",
+    "planner.service.checkpoint",
+    "planner.service.daemon",
+    "planner.service.mavlink_link",
+    "planner.service.radar_link",
+    "planner.service.run_lock",
+    "planner.service.signing",
+    "radarnav.cli.run",
+    "sim.world",
+)
+for _name in PRELOAD:
+    importlib.import_module(_name)
 radarnav.cli.build_parser()  # imports every sub-command module once
 
 _CTX = multiprocessing.get_context("forkserver")
