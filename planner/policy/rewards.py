@@ -121,7 +121,7 @@ def _centre_cells(grid: Grid, pts: np.ndarray) -> np.ndarray | None:
     return np.stack([iu, iv], axis=1).astype(np.int64)
 
 
-RAY_CACHE_CELLS = 20_000_000  # crossed cells kept over all cached positions (about 320 MB)
+RAY_CACHE_CELLS = 40_000_000  # crossed cells kept over all cached positions (int32 pairs: about 320 MB)
 
 
 @dataclass(frozen=True)
@@ -180,7 +180,8 @@ class RewardModel:
         self.target_points_m = None if target_points_m is None else np.asarray(target_points_m, dtype=float)
         n_k = 0 if self.target_points_m is None else len(self.target_points_m)
         # the LOS rays of one position to every hypothesis: about 16 bytes per crossed cell; bounded memory
-        entries = int(max(8, min(POSITION_CACHE_ENTRIES, RAY_CACHE_CELLS // max(1, n_k * grid.nx))))
+        per_position = max(1, n_k * (grid.nx + grid.ny) // 4)  # about the mean ray length in cells
+        entries = int(max(8, min(POSITION_CACHE_ENTRIES, RAY_CACHE_CELLS // per_position)))
         self._rays: LruCache[tuple[float, float], TargetRays] = LruCache(entries)
         self._hyp_cells = None if self.target_points_m is None else _centre_cells(grid, self.target_points_m)
         self._offset_rays: OffsetRays | None = None
@@ -249,7 +250,7 @@ class RewardModel:
                 d = np.hypot(pts[:, 0] - x_m, pts[:, 1] - y_m)
                 lam = np.asarray(self.link.noncentrality(d, True), dtype=float)
                 contrast = detection_probability(lam, self.xi, self.link.n_samples) - self.pd_blocked
-            tr = TargetRays(ray, cells, lam, contrast)
+            tr = TargetRays(ray.astype(np.int32), cells.astype(np.int32), lam, contrast)
             self._rays.put(key, tr)
         return tr
 
