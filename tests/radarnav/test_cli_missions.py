@@ -77,7 +77,12 @@ def test_the_bundled_names_resolve_to_the_repository_files() -> None:
     ("kind", "value", "message"),
     [
         ("mission", "paper-99x99", "mission = 'paper-99x99': not a file and not one of ['default',"),
-        ("world", "nowhere", "world = 'nowhere': not a file and not one of ['paper-room', 'paper-room-t2']"),
+        (
+            "world",
+            "nowhere",
+            "world = 'nowhere': not a file and not one of ['cluttered-room', 'corridor', 'empty-office', "
+            "'occluded-target', 'paper-room', 'paper-room-t2', 'two-rooms', 'warehouse']",
+        ),
         ("trajectory", "T9", "trajectory = 'T9': not a file and not one of ['T1', 'T2', 'T3']"),
     ],
 )

@@ -39,7 +39,12 @@ def test_pyproject_lists_every_code_package_and_the_missions() -> None:
     listed = set(conf["packages"])
     code = _python_packages(REPO_ROOT)
     assert code - listed == set(), "packages missing from pyproject.toml [tool.setuptools] packages"
-    assert listed - code == {"planner.missions", "planner.missions.worlds", "planner.missions.trajectories"}
+    assert listed - code == {
+        "planner.missions",
+        "planner.missions.worlds",
+        "planner.missions.trajectories",
+        "planner.missions.scenarios",
+    }
     assert conf["package-dir"] == {"planner.missions": "missions"}
 
 
@@ -66,7 +71,11 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     )
     (wheel,) = dist.glob("radarnav-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
-    for f in ("planner/missions/default.yaml", "planner/missions/worlds/paper-room.yaml"):
+    for f in (
+        "planner/missions/default.yaml",
+        "planner/missions/worlds/paper-room.yaml",
+        "planner/missions/scenarios/warehouse.yaml",
+    ):
         assert f in names
     assert "planner/missions/trajectories/T1.yaml" in names
     assert not [n for n in names if n.startswith(("tests/", "missions/"))]
