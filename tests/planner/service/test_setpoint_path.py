@@ -202,11 +202,13 @@ def test_the_streamer_defaults_to_20_hz_and_bounds_its_send_times() -> None:
         s.set(SafeSetpoint(0.0, 0.0, 1.0))
         s.send_times.extend([0.0] * 99_999)
         s.start()
-        while s.sent < 3:  # 100 ms between sends: each count is seen between two of them
+        deadline = time.monotonic() + 2.0  # 3 sends take 0.2 s: a stream that stops fails, not hangs
+        while s.sent < 3 and time.monotonic() < deadline:  # 100 ms between sends: each count seen
             seen.setdefault(s.sent, len(s.send_times))
             await asyncio.sleep(0.002)
         await s.stop()
 
     asyncio.run(run())
+    assert s.sent >= 3, s.sent
     # more than 100 000 send times -> the oldest 50 000 dropped: kept at 100 000, cut at 100 001
     assert seen.get(1) == 100_000 and seen.get(2) == 50_001, seen
