@@ -121,7 +121,7 @@ def _centre_cells(grid: Grid, pts: np.ndarray) -> np.ndarray | None:
     return np.stack([iu, iv], axis=1).astype(np.int64)
 
 
-RAY_CACHE_CELLS = 40_000_000  # crossed cells kept over all cached positions (int32 pairs: about 320 MB)
+RAY_CACHE_CELLS = 40_000_000  # crossed cells kept over all cached positions (8-byte cells: about 320 MB)
 
 
 @dataclass(frozen=True)
@@ -129,10 +129,26 @@ class TargetRays:
     """Geometry of one UAV position against every target hypothesis (D.5): the cells each LOS ray
     crosses (``los_crossings``), lambda with a clear LOS and P_D,clear - P_D,blocked."""
 
-    ray: np.ndarray  # hypothesis index per crossed cell
-    cells: np.ndarray  # flat cell index
+    cells: np.ndarray  # flat cell index (intp: a gather needs no index conversion), rays in order
+    lengths: np.ndarray  # (K,) crossed cells per hypothesis
     lam: np.ndarray  # (K,)
     contrast: np.ndarray  # (K,) P_D(lambda_k) - P_D(0)
+    crossing: np.ndarray  # hypotheses whose ray crosses at least one cell
+    starts: np.ndarray  # first entry of each ray in ``crossing`` (strictly increasing: ``reduceat``)
+
+    @property
+    def ray(self) -> np.ndarray:
+        """Hypothesis index per crossed cell."""
+        out: np.ndarray = np.repeat(np.arange(len(self.lengths)), self.lengths)
+        return out
+
+    def log_transmittance(self, log_free: np.ndarray) -> np.ndarray:
+        """sum over each ray's cells of ln(1 - b) (K,): one gather and one ``reduceat`` over
+        contiguous rays (no scatter; the same cells as ``transmittance``, summed in another order)."""
+        out = np.zeros(len(self.lengths))
+        if len(self.starts):
+            out[self.crossing] = np.add.reduceat(log_free[self.cells], self.starts)
+        return out
 
 
 class RewardModel:
@@ -250,7 +266,10 @@ class RewardModel:
                 d = np.hypot(pts[:, 0] - x_m, pts[:, 1] - y_m)
                 lam = np.asarray(self.link.noncentrality(d, True), dtype=float)
                 contrast = detection_probability(lam, self.xi, self.link.n_samples) - self.pd_blocked
-            tr = TargetRays(ray.astype(np.int32), cells.astype(np.int32), lam, contrast)
+            lengths = np.bincount(ray, minlength=len(pts))
+            crossing = np.flatnonzero(lengths > 0)
+            starts = (np.cumsum(lengths) - lengths)[crossing]
+            tr = TargetRays(cells.astype(np.intp), lengths, lam, contrast, crossing, starts)
             self._rays.put(key, tr)
         return tr
 
@@ -289,10 +308,7 @@ class RewardModel:
         with np.errstate(divide="ignore"):
             log_free = np.log1p(-np.clip(np.asarray(b_flat, dtype=float), 0.0, 1.0))
         rays = [self.target_rays(p.x_m, p.y_m) for p in positions]
-        n_k = len(target.weights)
-        ray = np.concatenate([tr.ray + n * n_k for n, tr in enumerate(rays)])
-        cells = np.concatenate([tr.cells for tr in rays])
-        s = np.bincount(ray, weights=log_free[cells], minlength=n_p * n_k).reshape(n_p, n_k)
+        s = np.stack([tr.log_transmittance(log_free) for tr in rays])
         wc = np.stack([tr.contrast for tr in rays]) * target.weights[None, :]
         out: np.ndarray = self.pd_blocked + (wc * np.exp(s)).sum(axis=1)
         return out
