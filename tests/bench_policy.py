@@ -66,6 +66,7 @@ def _latency(mission: Mission, states: list[State], horizon: int, engine: str = 
         return time.perf_counter() - t0
 
     model._cache.clear()
+    model.geometry_cache.clear()
     cold = np.array([once(s) for s in states]) * 1e3  # first pass fills the per-position caches
     t = np.array([once(s) for s in states]) * 1e3
     return {
@@ -178,6 +179,37 @@ def _big_world() -> tuple[Mission, World]:
     return mission, world
 
 
+#: the same sections measured at the commit before the far-sum cache and the geometry cache (median /
+#: p95 ms, ``python -m tests.bench_policy --decision``, run back to back with the new code, load 10-11
+#: on 2 cores): the times grow with the load, so compare these only with a run at a similar load
+BEFORE_MS = {
+    "belief_T4_paper_known": (15.9, 134.4),
+    f"belief_T{DEFAULT_HORIZON}_paper_known": (31.4, 47.1),
+    "belief_T4_paper_uniform": (16.4, 22.7),
+    f"belief_T{DEFAULT_HORIZON}_paper_uniform": (48.9, 67.9),
+    "belief_T4_100x100_1m_uniform": (520.3, 536.4),
+}
+
+
+def decision_times(seeds: int = 4) -> dict[str, Any]:
+    """Decision time of the belief-aware look-ahead (docs/model.md D.5, E.10): known target and
+    uniform prior on the paper grid, uniform prior on the 100 x 100 grid."""
+    mission, world = load_sim_mission(MISSIONS / "paper-10x10-t1.yaml")
+    out: dict[str, Any] = {}
+    for label, target in (("known", None), ("uniform", {"prior": "uniform"})):
+        m = _preset(mission, target)
+        states = _belief_states(m, world, range(seeds))
+        for h in sorted({4, DEFAULT_HORIZON}):
+            out[f"belief_T{h}_paper_{label}"] = _belief_latency(m, states, h)
+    big_mission, big_world = _big_world()
+    big_u = _preset(big_mission, {"prior": "uniform"})
+    big_states = _belief_states(big_u.model_copy(update={"steps": 4}), big_world, range(1))
+    out["belief_T4_100x100_1m_uniform"] = _belief_latency(big_u, big_states, 4)
+    out["belief_before_ms"] = {k: {"median_ms": v[0], "p95_ms": v[1]} for k, v in BEFORE_MS.items()}
+    out["load_average_1min"] = os.getloadavg()[0]
+    return out
+
+
 def run(seeds: int = 4, eval_seeds: int = 5) -> dict[str, Any]:
     mission, world = load_sim_mission(MISSIONS / "paper-10x10-t1.yaml")
     paper_states = _states(mission, world, range(seeds))
@@ -190,15 +222,7 @@ def run(seeds: int = 4, eval_seeds: int = 5) -> dict[str, Any]:
     out["speedup_T4_vs_brute"] = brute["median_ms"] / fast["median_ms"]
     big_mission, big_world = _big_world()
     out["lookahead_T4_100x100_1m"] = _latency(big_mission, _states(big_mission, big_world, range(2)), 4)
-    # the belief-aware look-ahead (docs/model.md D.5, E.10): known target and uniform prior, paper grid
-    for label, target in (("known", None), ("uniform", {"prior": "uniform"})):
-        m = _preset(mission, target)
-        states = _belief_states(m, world, range(seeds))
-        for h in sorted({4, DEFAULT_HORIZON}):
-            out[f"belief_T{h}_paper_{label}"] = _belief_latency(m, states, h)
-    big_u = _preset(big_mission, {"prior": "uniform"})
-    big_states = _belief_states(big_u.model_copy(update={"steps": 4}), big_world, range(1))
-    out["belief_T4_100x100_1m_uniform"] = _belief_latency(big_u, big_states, 4)
+    out.update(decision_times(seeds))
 
     paths = [str(p) for p in sorted(MISSIONS.glob("paper-*.yaml"))]
     policies = ["lookahead", "greedy", "sweep", "random", "frontier", "fixed:T1"]
@@ -232,4 +256,6 @@ def run(seeds: int = 4, eval_seeds: int = 5) -> dict[str, Any]:
 
 
 if __name__ == "__main__":
-    print(json.dumps(run(), indent=2))
+    import sys
+
+    print(json.dumps(decision_times() if "--decision" in sys.argv[1:] else run(), indent=2))

@@ -41,11 +41,13 @@ from planner.math.cache import LruCache
 from planner.math.detector import LinkBudget, detection_probability, threshold
 from planner.math.entropy import entropy_of_logodds, sigmoid
 from planner.math.grid import Grid
-from planner.math.los import los_clear, los_crossings, transmittance, visible_cells
+from planner.math.lattice import STEP_M
+from planner.math.los import los_clear, los_crossings, visible_cells
 from planner.math.los_table import OffsetRays
 from planner.math.radar import Pose, RadarConfig, footprint
 from planner.math.target_belief import TargetBelief
 from planner.policy.config import RewardConfig
+from planner.policy.target_rays import FarSums, TargetRays
 
 #: Absolute tolerance for Q-value ties (see the module docstring).
 Q_TOL = 1e-9
@@ -109,6 +111,7 @@ def split_parts(
 
 
 POSITION_CACHE_ENTRIES = 256
+GEOMETRY_CACHE_ENTRIES = 16  # decision positions whose belief-free tables are kept (a few MB each at T_H = 8)
 
 
 def _centre_cells(grid: Grid, pts: np.ndarray) -> np.ndarray | None:
@@ -122,33 +125,6 @@ def _centre_cells(grid: Grid, pts: np.ndarray) -> np.ndarray | None:
 
 
 RAY_CACHE_CELLS = 40_000_000  # crossed cells kept over all cached positions (8-byte cells: about 320 MB)
-
-
-@dataclass(frozen=True)
-class TargetRays:
-    """Geometry of one UAV position against every target hypothesis (D.5): the cells each LOS ray
-    crosses (``los_crossings``), lambda with a clear LOS and P_D,clear - P_D,blocked."""
-
-    cells: np.ndarray  # flat cell index (intp: a gather needs no index conversion), rays in order
-    lengths: np.ndarray  # (K,) crossed cells per hypothesis
-    lam: np.ndarray  # (K,)
-    contrast: np.ndarray  # (K,) P_D(lambda_k) - P_D(0)
-    crossing: np.ndarray  # hypotheses whose ray crosses at least one cell
-    starts: np.ndarray  # first entry of each ray in ``crossing`` (strictly increasing: ``reduceat``)
-
-    @property
-    def ray(self) -> np.ndarray:
-        """Hypothesis index per crossed cell."""
-        out: np.ndarray = np.repeat(np.arange(len(self.lengths)), self.lengths)
-        return out
-
-    def log_transmittance(self, log_free: np.ndarray) -> np.ndarray:
-        """sum over each ray's cells of ln(1 - b) (K,): one gather and one ``reduceat`` over
-        contiguous rays (no scatter; the same cells as ``transmittance``, summed in another order)."""
-        out = np.zeros(len(self.lengths))
-        if len(self.starts):
-            out[self.crossing] = np.add.reduceat(log_free[self.cells], self.starts)
-        return out
 
 
 class RewardModel:
@@ -199,6 +175,12 @@ class RewardModel:
         per_position = max(1, n_k * (grid.nx + grid.ny) // 4)  # about the mean ray length in cells
         entries = int(max(8, min(POSITION_CACHE_ENTRIES, RAY_CACHE_CELLS // per_position)))
         self._rays: LruCache[tuple[float, float], TargetRays] = LruCache(entries)
+        #: per decision position, T_H and hover: the belief-free tables of ``search_tables`` (E.5 item 2)
+        self.geometry_cache: LruCache[tuple[float, float, int, bool], object]
+        self.geometry_cache = LruCache(GEOMETRY_CACHE_ENTRIES)
+        #: near / far split of the LOS rays: a scan changes cells within R_max of the UAV (target_rays)
+        self.split_m = float(radar.r_max_m) + 5.0 * STEP_M
+        self._far = FarSums(grid)
         self._hyp_cells = None if self.target_points_m is None else _centre_cells(grid, self.target_points_m)
         self._offset_rays: OffsetRays | None = None
         self._lam_by_offset = self._contrast_by_offset = np.zeros(0)
@@ -266,10 +248,7 @@ class RewardModel:
                 d = np.hypot(pts[:, 0] - x_m, pts[:, 1] - y_m)
                 lam = np.asarray(self.link.noncentrality(d, True), dtype=float)
                 contrast = detection_probability(lam, self.xi, self.link.n_samples) - self.pd_blocked
-            lengths = np.bincount(ray, minlength=len(pts))
-            crossing = np.flatnonzero(lengths > 0)
-            starts = (np.cumsum(lengths) - lengths)[crossing]
-            tr = TargetRays(cells.astype(np.intp), lengths, lam, contrast, crossing, starts)
+            tr = TargetRays.build(self.grid, (x_m, y_m), self.split_m, ray, cells, lam, contrast)
             self._rays.put(key, tr)
         return tr
 
@@ -295,8 +274,10 @@ class RewardModel:
 
     def los_probability(self, x_m: float, y_m: float, b_flat: np.ndarray) -> np.ndarray:
         """P_LOS from (x, y) to every hypothesis on the occupancy probabilities ``b_flat`` (C.5)."""
-        tr = self.target_rays(x_m, y_m)
-        return transmittance(b_flat, tr.ray, tr.cells, len(tr.lam))
+        with np.errstate(divide="ignore"):
+            log_free = np.log1p(-np.clip(np.asarray(b_flat, dtype=float), 0.0, 1.0))
+        out: np.ndarray = np.exp(self.target_rays(x_m, y_m).log_transmittance(log_free))
+        return out
 
     def expected_pd(
         self, positions: Sequence[PositionData], b_flat: np.ndarray, target: TargetBelief
@@ -307,8 +288,9 @@ class RewardModel:
             return np.zeros(0)
         with np.errstate(divide="ignore"):
             log_free = np.log1p(-np.clip(np.asarray(b_flat, dtype=float), 0.0, 1.0))
+        log_free.setflags(write=False)  # kept by the far-sum cache
         rays = [self.target_rays(p.x_m, p.y_m) for p in positions]
-        s = np.stack([tr.log_transmittance(log_free) for tr in rays])
+        s = np.stack([self._far.log_transmittance(tr, log_free) for tr in rays])
         wc = np.stack([tr.contrast for tr in rays]) * target.weights[None, :]
         out: np.ndarray = self.pd_blocked + (wc * np.exp(s)).sum(axis=1)
         return out

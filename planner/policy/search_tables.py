@@ -34,19 +34,17 @@ class DecisionTables:
         hover: bool,
         target: TargetBelief | None = None,
     ) -> None:
-        grid = model.grid
         self.model = model
         self.T = horizon
         self.hover = hover
-        b = ball(horizon, hover)
+        geo = _geometry(model, position_m, horizon, hover)
+        self.geo = geo
+        b = geo.ball
         self.n_pos = len(b.offsets)
-        x0, y0 = position_m
-        xs = x0 + b.offsets[:, 0] * STEP_M
-        ys = y0 + b.offsets[:, 1] * STEP_M
+        xs, ys, ins = geo.xs, geo.ys, geo.ins
         self.xs, self.ys = xs, ys
-        ins = inside(grid, xs, ys)
         self.occ = np.asarray(logodds) > 0.0
-        adm = admissible(grid, self.occ, xs, ys, hover) & (b.neighbours >= 0) & ins[:, None]
+        adm = admissible(model.grid, self.occ, xs, ys, hover) & geo.moves
         nxt = np.where(adm, b.neighbours, -1)
         dead = ~(nxt >= 0).any(axis=1)
         fallback = np.where(dead & ins, np.arange(self.n_pos), -1)
@@ -55,39 +53,19 @@ class DecisionTables:
         self.root = np.concatenate([root, [-1]])[None, :]
         self.n_act = len(mask)
 
-        idx_in = np.flatnonzero(ins)
-        pdata = [model.position(float(xs[i]), float(ys[i])) for i in idx_in]
+        idx_in, pdata = geo.idx_in, geo.pdata
         self.pdata: dict[int, PositionData] = dict(zip(idx_in.tolist(), pdata, strict=True))
         self.pd = np.zeros(self.n_pos)
         self.pd[idx_in] = model.planned_detection(pdata, logodds, target)
 
-        if model.radar.occlusion:
-            parts = [split_parts(p.cells, *model.visible_mu(p, self.occ)) for p in pdata]
-        else:
-            parts = [p.parts for p in pdata]
-        used = np.zeros(grid.n_cells, dtype=bool)
-        for p in pdata:
-            used[p.cells] = True
-        self.U = np.flatnonzero(used)
+        self.U = geo.U
         nu = len(self.U)
         self.dummy = nu
-        g2l = np.full(grid.n_cells, nu, dtype=np.int64)
-        g2l[self.U] = np.arange(nu)
-
-        def pad(arrays: list[np.ndarray], fill: float, dtype: type) -> np.ndarray:
-            width = max((len(a) for a in arrays), default=0)
-            out: np.ndarray = np.full((self.n_pos, max(width, 1)), fill, dtype=dtype)
-            if arrays:
-                lens = np.array([len(a) for a in arrays])
-                rows = np.repeat(idx_in, lens)
-                cols = np.arange(lens.sum()) - np.repeat(np.cumsum(lens) - lens, lens)
-                out[rows, cols] = np.concatenate(arrays) if lens.sum() else []
-            return out
-
-        self.S_idx = pad([g2l[pt[0]] for pt in parts], nu, np.int64)
-        self.W_idx = pad([g2l[pt[1]] for pt in parts], nu, np.int64)
-        self.W_m1 = pad([pt[2] for pt in parts], 0.0, float)
-        self.W_m0 = pad([pt[3] for pt in parts], 0.0, float)
+        if model.radar.occlusion:
+            parts = [split_parts(p.cells, *model.visible_mu(p, self.occ)) for p in pdata]
+            self.S_idx, self.W_idx, self.W_m1, self.W_m0 = geo.padded(parts)
+        else:
+            self.S_idx, self.W_idx, self.W_m1, self.W_m0 = geo.plain
 
         L = model.clamp
         flat = np.asarray(logodds, dtype=float).ravel()
@@ -140,24 +118,102 @@ class DecisionTables:
     # --- bounds (E.5 item 5) -------------------------------------------------------------------
     def bound_tables(self) -> tuple[list[np.ndarray], np.ndarray, np.ndarray, float]:
         """Per remaining-step count r: cell masks (P, U+1) and best P_D (P,); floors hmin, H_floor."""
-        grid = self.model.grid
-        ix, iy = np.unravel_index(self.U, grid.shape)
-        cx, cy = grid.x_min_m + ix * grid.cell_m, grid.y_min_m + iy * grid.cell_m
-        dist = np.hypot(self.xs[:, None] - cx[None, :], self.ys[:, None] - cy[None, :])
-        b = ball(self.T, self.hover)
-        l1 = np.abs(b.offsets[:, None, :] - b.offsets[None, :, :]).sum(axis=2)
-        valid = np.zeros(self.n_pos, dtype=bool)
-        valid[list(self.pdata)] = True
-        r_max = self.model.radar.r_max_m
-        masks: list[np.ndarray] = [np.zeros((0, 0))]
+        masks, near = self.geo.bounds(self.model)
         pdmax = np.full((self.T + 1, self.n_pos), -math.inf)
         for r in range(1, self.T + 1):
-            mk = np.zeros((self.n_pos, len(self.U) + 1))
-            mk[:, :-1] = dist <= r_max + r * STEP_M + 1e-9
-            masks.append(mk)
-            near = (l1 <= r) & valid[None, :]
-            pdmax[r] = np.where(near, self.pd[None, :], -math.inf).max(axis=1)
+            pdmax[r] = np.where(near[r], self.pd[None, :], -math.inf).max(axis=1)
         hmin = self.hsat - 1e-12
         hmin[-1] = self.hsat[-1]
         h_floor = self.H_root - float(entropy_of_logodds(self.lU[:-1]).sum()) + float(hmin[:-1].sum())
         return masks, pdmax, hmin, max(h_floor, 1e-12)
+
+
+class _Geometry:
+    """The part of a decision's tables that depends only on the UAV position, T_H and hover (not on
+    the belief): the ball, its positions' footprints, the cell set U, padded footprint arrays and the
+    bound masks. Cached per position on the reward model (docs/model.md E.5 item 2)."""
+
+    def __init__(
+        self, model: RewardModel, position_m: tuple[float, float], horizon: int, hover: bool
+    ) -> None:
+        grid = model.grid
+        self.T, self.hover = horizon, hover
+        b = ball(horizon, hover)
+        self.ball = b
+        self.n_pos = len(b.offsets)
+        x0, y0 = position_m
+        self.xs = x0 + b.offsets[:, 0] * STEP_M
+        self.ys = y0 + b.offsets[:, 1] * STEP_M
+        self.ins = inside(grid, self.xs, self.ys)
+        self.moves = (b.neighbours >= 0) & self.ins[:, None]
+        self.idx_in = np.flatnonzero(self.ins)
+        self.pdata = [model.position(float(self.xs[i]), float(self.ys[i])) for i in self.idx_in]
+        used = np.zeros(grid.n_cells, dtype=bool)
+        for p in self.pdata:
+            used[p.cells] = True
+        self.U = np.flatnonzero(used)
+        nu = len(self.U)
+        self.g2l = np.full(grid.n_cells, nu, dtype=np.int64)
+        self.g2l[self.U] = np.arange(nu)
+        self.plain = self.padded([p.parts for p in self.pdata])
+        for a in (self.xs, self.ys, self.ins, self.moves, self.U, *self.plain):
+            a.setflags(write=False)  # shared by every decision at this position
+        self._bounds: tuple[list[np.ndarray], list[np.ndarray]] | None = None
+
+    def padded(
+        self, parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(S_idx, W_idx, W_m1, W_m0): per-position strong / weak local cells and weak mu, padded."""
+        nu, idx_in = len(self.U), self.idx_in
+
+        def pad(arrays: list[np.ndarray], fill: float, dtype: type) -> np.ndarray:
+            width = max((len(a) for a in arrays), default=0)
+            out: np.ndarray = np.full((self.n_pos, max(width, 1)), fill, dtype=dtype)
+            if arrays:
+                lens = np.array([len(a) for a in arrays])
+                rows = np.repeat(idx_in, lens)
+                cols = np.arange(lens.sum()) - np.repeat(np.cumsum(lens) - lens, lens)
+                out[rows, cols] = np.concatenate(arrays) if lens.sum() else []
+            return out
+
+        g2l = self.g2l
+        return (
+            pad([g2l[pt[0]] for pt in parts], nu, np.int64),
+            pad([g2l[pt[1]] for pt in parts], nu, np.int64),
+            pad([pt[2] for pt in parts], 0.0, float),
+            pad([pt[3] for pt in parts], 0.0, float),
+        )
+
+    def bounds(self, model: RewardModel) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Per remaining-step count r: cell masks (P, U+1) within R_max + r, positions within r steps."""
+        if self._bounds is None:
+            grid = model.grid
+            ix, iy = np.unravel_index(self.U, grid.shape)
+            cx, cy = grid.x_min_m + ix * grid.cell_m, grid.y_min_m + iy * grid.cell_m
+            dist = np.hypot(self.xs[:, None] - cx[None, :], self.ys[:, None] - cy[None, :])
+            offs = self.ball.offsets
+            l1 = np.abs(offs[:, None, :] - offs[None, :, :]).sum(axis=2)
+            valid = np.zeros(self.n_pos, dtype=bool)
+            valid[self.idx_in] = True
+            r_max = model.radar.r_max_m
+            masks: list[np.ndarray] = [np.zeros((0, 0))]
+            near: list[np.ndarray] = [np.zeros((0, 0), dtype=bool)]
+            for r in range(1, self.T + 1):
+                mk = np.zeros((self.n_pos, len(self.U) + 1))
+                mk[:, :-1] = dist <= r_max + r * STEP_M + 1e-9
+                masks.append(mk)
+                near.append((l1 <= r) & valid[None, :])
+            for a in (*masks, *near):
+                a.setflags(write=False)
+            self._bounds = (masks, near)
+        return self._bounds
+
+
+def _geometry(model: RewardModel, position_m: tuple[float, float], horizon: int, hover: bool) -> _Geometry:
+    key = (round(position_m[0], 6), round(position_m[1], 6), horizon, hover)
+    geo = model.geometry_cache.get(key)
+    if geo is None:
+        geo = _Geometry(model, position_m, horizon, hover)
+        model.geometry_cache.put(key, geo)
+    assert isinstance(geo, _Geometry)
+    return geo

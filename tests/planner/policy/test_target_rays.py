@@ -1,0 +1,58 @@
+"""The split LOS rays of the belief-aware detection reward (docs/model.md C.5, D.5): near + far sums give
+the product over the crossed cells of ``los_clear_probability``, and the cached far part is reused only
+when it is exact (a change far from the position forces a new sum)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.math.grid import Grid
+from planner.math.los import los_clear_probability, los_crossings
+from planner.policy.target_rays import FarSums, TargetRays
+
+G = Grid(0.0, 19.5, 0.0, 14.5, 0.5)
+POS = (3.0, 4.0)
+
+
+def _rays(split_m: float) -> tuple[TargetRays, np.ndarray]:
+    pts = np.array([[x, y] for x in np.arange(0.0, 19.6, 1.5) for y in np.arange(0.0, 14.6, 1.25)])
+    ray, cells = los_crossings(G, np.broadcast_to(np.array(POS), pts.shape), pts)
+    k = len(pts)
+    return TargetRays.build(G, POS, split_m, ray, cells, np.zeros(k), np.zeros(k)), pts
+
+
+def _log_free(b: np.ndarray) -> np.ndarray:
+    out: np.ndarray = np.log1p(-b.ravel())
+    out.setflags(write=False)
+    return out
+
+
+def test_near_plus_far_is_the_expected_los() -> None:
+    rng = np.random.default_rng(3)
+    b = rng.uniform(0.0, 0.9, G.shape)
+    tr, pts = _rays(4.0)
+    assert len(tr.near_cells) > 0 and len(tr.far_cells) > 0  # the split is not trivial here
+    want = los_clear_probability(G, b, np.array([POS]), pts)[0]
+    np.testing.assert_allclose(np.exp(tr.log_transmittance(_log_free(b))), want, rtol=1e-12, atol=0.0)
+
+
+def test_far_part_reused_only_when_every_change_is_near() -> None:
+    rng = np.random.default_rng(4)
+    b = rng.uniform(0.0, 0.9, G.shape)
+    tr, _ = _rays(4.0)
+    cache = FarSums(G, min_far_cells=0)  # cache even these short rays
+    first = cache.log_transmittance(tr, _log_free(b))
+    np.testing.assert_allclose(first, tr.log_transmittance(_log_free(b)), rtol=0, atol=1e-12)
+    for changed_cell, label in (((7, 9), "near"), ((35, 25), "far")):  # (3.5, 4.5) m / (17.5, 12.5) m
+        old = _log_free(b)
+        b = b.copy()
+        b[changed_cell] = 0.95
+        got = cache.log_transmittance(tr, _log_free(b))
+        fresh = tr.log_transmittance(_log_free(b))
+        np.testing.assert_array_equal(got, fresh, err_msg=label)  # bit-identical either way
+        stale = tr.near_sum(_log_free(b)) + tr.far_sum(old)
+        if label == "near":  # the far part was reusable: it is the same
+            np.testing.assert_allclose(stale, fresh, rtol=0, atol=1e-12)
+        else:  # the changed cell lies on far parts: reusing them would be wrong
+            assert np.abs(stale - fresh).max() > 1e-3
+    assert first.shape == got.shape
