@@ -1,5 +1,5 @@
 # Held-out world (issue 10): a 3 m wide corridor along x with a side room north of it, joined by a
-# 2 m door at x = 14..15.5 m; the target is in the side room, so the line of sight from the corridor
+# 2.5 m door (free cells x = 13.5..15.5 m); the target is in the side room, so the line of sight from the corridor
 # is blocked by the north wall except near the door. 20 m x 8 m, 0.5 m cells (41 x 17).
 name: corridor
 area: {x_min_m: 0.0, x_max_m: 20.0, y_min_m: 0.0, y_max_m: 8.0, cell_m: 0.5}
