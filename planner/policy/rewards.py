@@ -47,7 +47,7 @@ from planner.math.los_table import OffsetRays
 from planner.math.radar import Pose, RadarConfig, footprint
 from planner.math.target_belief import TargetBelief
 from planner.policy.config import RewardConfig
-from planner.policy.target_rays import FarSums, TargetRays
+from planner.policy.target_rays import BATCH_CELLS, FarSums, RayBatch, TargetRays
 
 #: Absolute tolerance for Q-value ties (see the module docstring).
 Q_TOL = 1e-9
@@ -181,6 +181,7 @@ class RewardModel:
         #: near / far split of the LOS rays: a scan changes cells within R_max of the UAV (target_rays)
         self.split_m = float(radar.r_max_m) + 5.0 * STEP_M
         self._far = FarSums(grid)
+        self._batches: LruCache[tuple[tuple[float, float], ...], RayBatch] = LruCache(16)
         self._hyp_cells = None if self.target_points_m is None else _centre_cells(grid, self.target_points_m)
         self._offset_rays: OffsetRays | None = None
         self._lam_by_offset = self._contrast_by_offset = np.zeros(0)
@@ -290,8 +291,17 @@ class RewardModel:
             log_free = np.log1p(-np.clip(np.asarray(b_flat, dtype=float), 0.0, 1.0))
         log_free.setflags(write=False)  # kept by the far-sum cache
         rays = [self.target_rays(p.x_m, p.y_m) for p in positions]
-        s = np.stack([self._far.log_transmittance(tr, log_free) for tr in rays])
-        wc = np.stack([tr.contrast for tr in rays]) * target.weights[None, :]
+        if n_p > 1 and sum(tr.n_cells for tr in rays) <= BATCH_CELLS:  # one gather for all positions
+            key = tuple((tr.x_m, tr.y_m) for tr in rays)
+            batch = self._batches.get(key)
+            if batch is None:
+                batch = RayBatch(rays)
+                self._batches.put(key, batch)
+            s, contrast = batch.log_transmittance(log_free), batch.contrast
+        else:
+            s = np.stack([self._far.log_transmittance(tr, log_free) for tr in rays])
+            contrast = np.stack([tr.contrast for tr in rays])
+        wc = contrast * target.weights[None, :]
         out: np.ndarray = self.pd_blocked + (wc * np.exp(s)).sum(axis=1)
         return out
 

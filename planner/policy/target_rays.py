@@ -134,3 +134,32 @@ class FarSums:
         self._store.put(key, (log_free, far))
         out: np.ndarray = tr.near_sum(log_free) + far
         return out
+
+
+#: a batch of positions whose rays total at most this many cells is summed in one gather (paper grid)
+BATCH_CELLS = 2_000_000
+
+
+class RayBatch:
+    """The rays of several positions concatenated ray by ray (near then far cells of each ray, the
+    cells of ``TargetRays.log_transmittance``), summed with one gather and one ``reduceat``."""
+
+    def __init__(self, rays: list[TargetRays]) -> None:
+        n_k = len(rays[0].lam)
+        parts, lengths = [], []
+        for tr in rays:
+            ray = np.concatenate(
+                [np.repeat(np.arange(n_k), tr.near_lengths), np.repeat(np.arange(n_k), tr.far_lengths)]
+            )
+            order = np.argsort(ray, kind="stable")
+            parts.append(np.concatenate([tr.near_cells, tr.far_cells])[order])
+            lengths.append(tr.near_lengths + tr.far_lengths)
+        self.shape = (len(rays), n_k)
+        self.cells = np.concatenate(parts).astype(np.intp)
+        self.seg = _segments(np.concatenate(lengths))
+        self.contrast = np.stack([tr.contrast for tr in rays])
+
+    def log_transmittance(self, log_free: np.ndarray) -> np.ndarray:
+        """(positions, K) sums of ln(1 - b) over each ray's cells."""
+        out: np.ndarray = _sum_rays(log_free[self.cells], self.shape[0] * self.shape[1], *self.seg)
+        return out.reshape(self.shape)

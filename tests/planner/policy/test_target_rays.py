@@ -8,7 +8,7 @@ import numpy as np
 
 from planner.math.grid import Grid
 from planner.math.los import los_clear_probability, los_crossings
-from planner.policy.target_rays import FarSums, TargetRays
+from planner.policy.target_rays import FarSums, RayBatch, TargetRays
 
 G = Grid(0.0, 19.5, 0.0, 14.5, 0.5)
 POS = (3.0, 4.0)
@@ -56,3 +56,16 @@ def test_far_part_reused_only_when_every_change_is_near() -> None:
         else:  # the changed cell lies on far parts: reusing them would be wrong
             assert np.abs(stale - fresh).max() > 1e-3
     assert first.shape == got.shape
+
+
+def test_a_batch_of_positions_sums_the_same_rays() -> None:
+    rng = np.random.default_rng(5)
+    lf = _log_free(rng.uniform(0.0, 0.9, G.shape))
+    pts = np.array([[x, y] for x in np.arange(0.0, 19.6, 2.5) for y in np.arange(0.0, 14.6, 2.5)])
+    rays = []
+    for pos in ((3.0, 4.0), (10.0, 7.5), (0.0, 14.5)):
+        ray, cells = los_crossings(G, np.broadcast_to(np.array(pos), pts.shape), pts)
+        rays.append(TargetRays.build(G, pos, 4.0, ray, cells, np.zeros(len(pts)), np.zeros(len(pts))))
+    want = np.stack([tr.log_transmittance(lf) for tr in rays])
+    assert (want < -1e-3).any()  # rays cross cells
+    np.testing.assert_allclose(RayBatch(rays).log_transmittance(lf), want, rtol=1e-12, atol=1e-12)
