@@ -82,6 +82,7 @@ MODULES: tuple[Module, ...] = (
             "tests/planner/test_agent_rules.py",
             "tests/sim/test_offline_reference.py",
             "tests/planner/test_random_streams.py",
+            "tests/planner/test_target_belief_agent.py",  # the target belief in decide and the checkpoint
         ),
         # the epsilon schedule and draw, the first-move mask, decide / apply, checkpoint and restore
         (
