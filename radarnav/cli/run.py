@@ -191,7 +191,16 @@ async def _run_daemon(args: argparse.Namespace) -> int:
         live = {"status": result.status, "reason": result.reason, "counters": result.counters}
         report_error = None
         try:  # every file atomic: a full disk or a vanished --out leaves no 0-byte or torn file
-            write_report(out, mission, args.seed, records, agent.belief, live, figure_output(args))
+            write_report(
+                out,
+                mission,
+                args.seed,
+                records,
+                agent.belief,
+                live,
+                figure_output(args),
+                target_belief=agent.target_belief,
+            )
             export_map(out, "map", mission.grid, agent.belief.belief, mission.flight.origin_ned_m)
         except OSError as exc:
             report_error = str(exc)

@@ -32,7 +32,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     }
     flown = mission.model_copy(update={"policy": cfg})
     write_report(
-        out, flown, args.seed, res.records, res.belief, extra, figure_output(args), res.initial_true_pd
+        out,
+        flown,
+        args.seed,
+        res.records,
+        res.belief,
+        extra,
+        figure_output(args),
+        res.initial_true_pd,
+        target_belief=res.target_belief,
     )
     m = res.metrics
     print(
