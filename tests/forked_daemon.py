@@ -63,7 +63,9 @@ class ForkedDaemon:
 
     def __init__(self, argv: list[str], log_path: Path) -> None:
         _CTX.set_forkserver_preload([__name__])  # only takes effect when the fork server starts
-        self._proc = _CTX.Process(target=_child, args=(argv, str(log_path)), name="radarnav run")
+        # daemon=True: one still running when the test process exits (a failed test) gets SIGTERM,
+        # which the daemon answers by holding and exiting, instead of being waited for
+        self._proc = _CTX.Process(target=_child, args=(argv, str(log_path)), name="radarnav run", daemon=True)
         self._proc.start()
         assert self._proc.pid is not None
         self.pid: int = self._proc.pid
