@@ -35,7 +35,7 @@ from tests.paths import REPO_ROOT
 #: (mutmut's defaults, 1 s and 15, let a mutant that stops the setpoint stream hang a minute). A
 #: mutant past the limit counts as killed (``timeout``): a test that waits for a stream or a step
 #: does not end when the mutant stops it. 3x the clean run plus 5 s leaves a test slowed by a shared
-#: machine its time, and no honest run near the limit was seen (docs/testing.md).
+#: machine its time (the clean run is timed on the same machine, under the same load).
 TIMEOUT_MULTIPLIER = 3.0
 TIMEOUT_CONSTANT_S = 5.0
 
