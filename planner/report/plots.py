@@ -210,10 +210,11 @@ def curves_figure(
     true_pd: Sequence[float] | None,
     title: str,
     initial_label: str = "k = 0: initial state",
+    planned_label: str = "P_D, planned (MAP-map LOS)",
 ) -> Figure:
     """Map entropy H_k (D.2) and P_D (C.3) per decision step k, the initial state (k = 0, before the
-    first move) first: as planned (MAP-map LOS) and, offline, with the true LOS. ``true_pd`` may hold
-    NaN where the truth is not known (it is left out there)."""
+    first move) first: as planned (``planned_label`` says how) and, offline, with the true LOS.
+    ``true_pd`` may hold NaN where the truth is not known (it is left out there)."""
     fig = new_figure(CURVES_SIZE_IN)
     with matplotlib.rc_context(_RC):
         a1, a2 = fig.subplots(2, 1, sharex=True)
@@ -225,7 +226,7 @@ def curves_figure(
         a1.legend(loc="best")  # the place with the least data under it
         if true_pd is not None:
             a2.plot(k, true_pd, "s-", color="tab:red", label="P_D, true LOS")
-        a2.plot(k, planned_pd, "x--", color="tab:gray", label="P_D, planned (MAP-map LOS)")
+        a2.plot(k, planned_pd, "x--", color="tab:gray", label=planned_label)
         a2.plot(k[:1], planned_pd[:1], "o", ms=9, mfc="none", mec="black")
         a2.set_ylabel("detection probability P_D")
         a2.set_xlabel("decision step k (k = 0: before the first move; k: after move k)")

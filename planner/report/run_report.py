@@ -127,6 +127,13 @@ def initial_state(mission: Mission, records: Sequence[Record]) -> dict[str, Any]
             "label": "k = 0: prior (b = 0.5) at the start"}  # fmt: skip
 
 
+#: What the planned P_D of a step is, by the policy's detection model (docs/model.md D.1, D.5).
+PLANNED_LABEL = {
+    "paper": "P_D, planned (MAP-map LOS)",
+    "belief": "P_D, planned (E[P_D | present], expected LOS)",
+}
+
+
 def curve_series(
     mission: Mission, records: Sequence[Record], initial_true_pd: float | None = None
 ) -> dict[str, Any]:
@@ -145,4 +152,5 @@ def curve_series(
         "planned_pd": [init["planned_pd"]] + [r["planned_pd"] for r in moves],
         "true_pd": true_pd,
         "initial_label": init["label"],
+        "planned_label": PLANNED_LABEL[mission.policy.detection],
     }

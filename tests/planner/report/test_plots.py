@@ -372,3 +372,14 @@ def test_evaluation_panels_one_row_per_mission_a_colour_per_policy(
             assert isinstance(container, ErrorbarContainer)
             colours.setdefault(label, set()).add(str(container.lines[0].get_color()))
     assert all(len(c) == 1 for c in colours.values()) and len({next(iter(c)) for c in colours.values()}) == 3
+
+
+def test_the_planned_pd_curve_says_which_detection_model_planned_it(
+    paper: tuple[Mission, World], episode: EpisodeResult
+) -> None:
+    """The paper's P_D is planned on the MAP map; the belief model's is E[P_D | present] (model D.5)."""
+    mission, _ = paper
+    assert mission.policy.detection == "paper"
+    assert curve_series(mission, episode.records)["planned_label"] == "P_D, planned (MAP-map LOS)"
+    belief = mission.model_copy(update={"policy": mission.policy.model_copy(update={"detection": "belief"})})
+    assert "expected LOS" in curve_series(belief, episode.records)["planned_label"]
