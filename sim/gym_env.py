@@ -16,7 +16,8 @@ the caller instead of the look-ahead:
   ``info["refused"]`` names the rule, ``info["collision"]`` (the move checked against the true map,
   as the offline simulator does) is therefore always False;
 * reward: the joint reward of the step (D.1, D.3), w_map r_map(H_{k+1}) + w_d P_D(p_{k+1}) with the
-  realised posterior entropy and the P_D of the true line of sight, the summand of the episode's
+  realised posterior entropy and the P_D of the true line of sight (in a world without a target
+  1 - P_FA, the probability of the correct "no target"), the summand of the episode's
   ``discounted_reward`` (sum_k gamma^k r_k; ``sim.offline.episode_metrics``);
 * termination at k = T_M (``terminated``; the step is part of the observation, so the end is a state
   of the MDP, never a truncation);
@@ -216,11 +217,16 @@ class MissionEnv(gym.Env[Observation, np.int64]):
         rec = agent.observe(m.scan, m.detection.statistic)
         truth_fields = self._truth(m)
         self.records.append({**rec.as_dict(), **truth_fields, "collision": collision})
-        reward = self._w_map * rec.reward_map + self._w_d * truth_fields["true_pd"]
+        reward = self._w_map * rec.reward_map + self._w_d * self._detection_term(truth_fields["true_pd"])
         info = self._info(refused=refused, collision=collision, action_flown=decision.action)
         return self._obs(), float(reward), agent.done, False, info
 
     # --- the episode as the offline simulator reports it -----------------------------------------
+    def _detection_term(self, true_pd: float) -> float:
+        """The step's detection term as ``sim.offline`` scores it: P_D with the true LOS, or in a world
+        without a target the probability of the correct decision "no target", 1 - P_FA."""
+        return true_pd if self.world.target is not None else 1.0 - true_pd
+
     def episode_result(self, policy: str) -> EpisodeResult:
         """The episode so far as ``sim.offline.run_episode`` returns it (records, belief, metrics)."""
         target = self.world.target

@@ -84,6 +84,7 @@ def test_spaces_are_the_documented_ones() -> None:
         ("paper-4x4-t2-eps", {}, 5),  # the epsilon schedule's draws
         ("paper-10x10-t2", {"initial_scan": True}, 1),  # the step -1 scan in reset
         ("paper-4x4-t1", {"hover": True}, 2),  # five actions
+        pytest.param(str(MISSIONS / "scenarios" / "empty-office.yaml"), {}, 0, id="no-target"),  # 1 - P_FA
     ],
 )
 def test_lookahead_actions_reproduce_the_offline_episode(
