@@ -179,15 +179,15 @@ def _big_world() -> tuple[Mission, World]:
     return mission, world
 
 
-#: the same sections measured at the commit before the far-sum cache and the geometry cache (median /
-#: p95 ms, ``python -m tests.bench_policy --decision``, run back to back with the new code, load 10-11
-#: on 2 cores): the times grow with the load, so compare these only with a run at a similar load
+#: the same sections measured at the commit before the ray and geometry caches (median / p95 ms, run
+#: back to back with ``python -m tests.bench_policy --decision`` of the new code at load average 7 on
+#: 2 cores, docs/model.md E.10): the times grow with the load, so compare them only at a similar load
 BEFORE_MS = {
-    "belief_T4_paper_known": (15.9, 134.4),
-    f"belief_T{DEFAULT_HORIZON}_paper_known": (31.4, 47.1),
-    "belief_T4_paper_uniform": (16.4, 22.7),
-    f"belief_T{DEFAULT_HORIZON}_paper_uniform": (48.9, 67.9),
-    "belief_T4_100x100_1m_uniform": (520.3, 536.4),
+    "belief_T4_paper_known": (8.8, 18.4),
+    f"belief_T{DEFAULT_HORIZON}_paper_known": (28.9, 45.6),
+    "belief_T4_paper_uniform": (13.9, 22.6),
+    f"belief_T{DEFAULT_HORIZON}_paper_uniform": (48.9, 70.2),
+    "belief_T4_100x100_1m_uniform": (365.5, 441.4),
 }
 
 
