@@ -5,9 +5,12 @@ when it is exact (a change far from the position forces a new sum)."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from planner.math.detector import detection_probability
 from planner.math.grid import Grid
 from planner.math.los import los_clear_probability, los_crossings
+from planner.policy import rewards
 from planner.policy.target_rays import FarSums, RayBatch, TargetRays
 
 G = Grid(0.0, 19.5, 0.0, 14.5, 0.5)
@@ -69,3 +72,32 @@ def test_a_batch_of_positions_sums_the_same_rays() -> None:
     want = np.stack([tr.log_transmittance(lf) for tr in rays])
     assert (want < -1e-3).any()  # rays cross cells
     np.testing.assert_allclose(RayBatch(rays).log_transmittance(lf), want, rtol=1e-12, atol=1e-12)
+
+
+def test_reward_model_far_cache_gives_the_definition_over_changing_beliefs(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The reward model's per-position path with the far-sum cache on (short split radius, no size
+    floor, no batching): expected P_D equals its definition after near and far belief changes."""
+    from tests.planner.policy.test_belief_search import _belief_case
+
+    monkeypatch.setattr(rewards, "BATCH_CELLS", 0)
+    case, model, tb = _belief_case(0)  # uniform over the cells
+    model.split_m = 1.0
+    model._far = FarSums(model.grid, min_far_cells=0)
+    g = model.grid
+    rng = np.random.default_rng(6)
+    b = rng.uniform(0.0, 0.9, g.shape)
+    pos = [model.position(*case.position_m), model.position(case.position_m[0] + 1.0, case.position_m[1])]
+    for step in range(4):
+        if step:
+            b = b.copy()
+            b[int(rng.integers(0, g.nx)), int(rng.integers(0, g.ny))] = rng.uniform(0.0, 0.9)
+        got = model.expected_pd(pos, b.ravel(), tb)
+        origins = np.array([[p.x_m, p.y_m] for p in pos])
+        pl = los_clear_probability(g, b, origins, tb.points_m)
+        dx = tb.points_m[None, :, 0] - origins[:, None, 0]
+        d = np.hypot(dx, tb.points_m[None, :, 1] - origins[:, None, 1])
+        pdc = detection_probability(model.link.noncentrality(d, True), model.xi, model.link.n_samples)
+        want = (tb.weights[None, :] * (pdc * pl + model.pd_blocked * (1 - pl))).sum(axis=1)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15, err_msg=f"step {step}")
