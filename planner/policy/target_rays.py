@@ -148,11 +148,7 @@ class RayBatch:
         n_k = len(rays[0].lam)
         parts, lengths = [], []
         for tr in rays:
-            ray = np.concatenate(
-                [np.repeat(np.arange(n_k), tr.near_lengths), np.repeat(np.arange(n_k), tr.far_lengths)]
-            )
-            order = np.argsort(ray, kind="stable")
-            parts.append(np.concatenate([tr.near_cells, tr.far_cells])[order])
+            parts.append(_merge(tr))
             lengths.append(tr.near_lengths + tr.far_lengths)
         self.shape = (len(rays), n_k)
         self.cells = np.concatenate(parts).astype(np.intp)
@@ -163,3 +159,14 @@ class RayBatch:
         """(positions, K) sums of ln(1 - b) over each ray's cells."""
         out: np.ndarray = _sum_rays(log_free[self.cells], self.shape[0] * self.shape[1], *self.seg)
         return out.reshape(self.shape)
+
+
+def _merge(tr: TargetRays) -> np.ndarray:
+    """The cells of every ray, ray by ray, each ray's near cells before its far cells (no sort)."""
+    nl, fl = tr.near_lengths, tr.far_lengths
+    start = np.cumsum(nl + fl) - (nl + fl)
+    out = np.empty(tr.n_cells, dtype=np.intp)
+    for cells, lengths, offset in ((tr.near_cells, nl, start), (tr.far_cells, fl, start + nl)):
+        first = np.cumsum(lengths) - lengths
+        out[np.repeat(offset - first, lengths) + np.arange(len(cells))] = cells
+    return out
