@@ -11,8 +11,8 @@ import math
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
-from scipy import stats
 
+from planner.math import tails
 from planner.math.radar import C_M_S, K_BOLTZMANN_J_K, T0_K, db_to_linear, dbm_to_w
 
 
@@ -60,11 +60,11 @@ class LinkBudget(BaseModel):
 
 def threshold(pfa: np.ndarray | float, n_samples: int) -> np.ndarray:
     """xi(P_FA*) = 2 gammainccinv(N_s/2, P_FA*) = chi2.isf(P_FA*, N_s)."""
-    return np.asarray(stats.chi2.isf(pfa, n_samples))
+    return np.asarray(tails.chi2_isf(pfa, n_samples))
 
 
 def false_alarm_probability(xi: np.ndarray | float, n_samples: int) -> np.ndarray:
-    return np.asarray(stats.chi2.sf(xi, n_samples))
+    return np.asarray(tails.chi2_sf(xi, n_samples))
 
 
 def detection_probability(lam: np.ndarray | float, xi: np.ndarray | float, n_samples: int) -> np.ndarray:
@@ -72,10 +72,10 @@ def detection_probability(lam: np.ndarray | float, xi: np.ndarray | float, n_sam
     lam = np.asarray(lam, dtype=float)
     xi = np.asarray(xi, dtype=float)
     lam_b, xi_b = np.broadcast_arrays(lam, xi)
-    out = np.asarray(stats.chi2.sf(xi_b, n_samples), dtype=float).copy()
+    out = np.asarray(tails.chi2_sf(xi_b, n_samples), dtype=float).copy()
     pos = lam_b > 0
     if pos.any():
-        out[pos] = stats.ncx2.sf(xi_b[pos], n_samples, lam_b[pos])
+        out[pos] = tails.ncx2_sf(xi_b[pos], n_samples, lam_b[pos])
     return out
 
 
