@@ -85,12 +85,21 @@ def bootstrap_interval(values: np.ndarray) -> tuple[float, float]:
     mean = float(values.mean())
     if n < 2 or np.all(values == values[0]):
         return mean, mean
+    low, high = _bootstrap((values,), np.mean, paired=False)
+    return min(low, mean), max(high, mean)
+
+
+def _bootstrap(samples: tuple[np.ndarray, ...], statistic: Any, paired: bool) -> tuple[float, float]:
+    """The 95 % BCa bootstrap interval of ``statistic`` (the percentile one where BCa is undefined),
+    ``BOOTSTRAP_RESAMPLES`` resamples from a generator seeded with ``BOOTSTRAP_SEED``."""
+    low = high = math.nan
     for method in ("BCa", "percentile"):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # BCa on near-degenerate data: NaN, then the percentile
             res = stats.bootstrap(
-                (values,),
-                np.mean,
+                samples,
+                statistic,
+                paired=paired,
                 n_resamples=BOOTSTRAP_RESAMPLES,
                 confidence_level=CONFIDENCE,
                 method=method,
@@ -100,7 +109,7 @@ def bootstrap_interval(values: np.ndarray) -> tuple[float, float]:
         low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
         if math.isfinite(low) and math.isfinite(high):
             break
-    return min(low, mean), max(high, mean)
+    return low, high
 
 
 def wilson_interval(successes: int, n: int) -> tuple[float, float]:
@@ -164,22 +173,7 @@ def ratio_of_means(a: Sequence[float], b: Sequence[float]) -> dict[str, float | 
         def stat(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
             return np.asarray(np.mean(x, axis=axis) / np.mean(y, axis=axis))
 
-        for method in ("BCa", "percentile"):
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                res = stats.bootstrap(
-                    (va, vb),
-                    stat,
-                    paired=True,
-                    n_resamples=BOOTSTRAP_RESAMPLES,
-                    confidence_level=CONFIDENCE,
-                    method=method,
-                    random_state=np.random.default_rng(BOOTSTRAP_SEED),
-                    vectorized=True,
-                )
-            low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
-            if math.isfinite(low) and math.isfinite(high):
-                break
+        low, high = _bootstrap((va, vb), stat, paired=True)
         low, high = min(low, ratio), max(high, ratio)
     return {"mean": ratio, "ci95_low": low, "ci95_high": high, "n": n, "ci95_method": "bootstrap-paired"}
 
