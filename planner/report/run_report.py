@@ -6,8 +6,9 @@ run adds: the truth offline, hop and wall time live), ``summary.json`` (``summar
 ``curves.<format>`` (entropy and P_D per decision step k, the initial state at k = 0 first: the step -1
 record of an initial scan, else the prior belief b = 0.5 at the start point; ``initial_state``), in
 the format and dpi of ``FigureOutput`` (``--format``, ``--dpi``; PNG at 200 dpi by default). With the
-planner's target belief (``write_report``'s ``target_belief``) the trajectory figure shows its
-location posterior beside the map and the summary its last P(present), P_e and MAP location. The live
+planner's target belief (``write_report``'s ``target_belief``; ``uncertain_target``: not the paper's
+known point with P1 = 1) the trajectory figure shows its location posterior beside the map and the
+summary its last P(present), P_e and MAP location. The live
 daemon appends ``steps.jsonl`` line by line as it flies.
 
 Every file is written atomically (``planner.atomic_files``): a reader finds the previous version or
@@ -98,8 +99,9 @@ def write_report(
     target = summary["target_m"]
     target_m = None if target is None else (float(target[0]), float(target[1]))
     trajectory = [(float(x), float(y)) for x, y in summary["trajectory_m"]]
+    panel = target_belief if uncertain_target(target_belief) else None
     traj_fig = trajectory_figure(
-        mission.grid, belief.belief, mission.start_m, trajectory, target_m, title, target_belief
+        mission.grid, belief.belief, mission.start_m, trajectory, target_m, title, panel
     )
     figures.save(traj_fig, run_dir, "trajectory")
     if records:
@@ -132,6 +134,12 @@ PLANNED_LABEL = {
     "paper": "P_D, planned (MAP-map LOS)",
     "belief": "P_D, planned (E[P_D | present], expected LOS)",
 }
+
+
+def uncertain_target(target_belief: Any) -> bool:
+    """A target belief worth its panel: more than one location hypothesis or a presence below 1 (the
+    paper's known point with P1 = 1 has nothing to show)."""
+    return target_belief is not None and (len(target_belief.weights) > 1 or target_belief.p_present < 1.0)
 
 
 def curve_series(

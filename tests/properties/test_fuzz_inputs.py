@@ -518,7 +518,10 @@ def link(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactor
         t = LinkTarget(runner, signed)
         # accepted now, replayed later (not the HEARTBEAT: accepted unsigned by design, as PX4 does)
         t.replays = t.send_genuine(telemetry(x=1.0))[1:]
-        wait_for(lambda: runner.link.state.position_ned_m is not None, 5, "genuine telemetry")
+        # every set-up frame taken (STATUSTEXT is the last one sent), so the examples' "before"
+        # snapshot is never taken while one of them is still in flight
+        wait_for(lambda: list(runner.link.state.statustext) == ["genuine"], 5, "genuine telemetry")
+        assert runner.link.state.position_ned_m is not None
         assert runner.link.peer == t.genuine_sock.getsockname()
         yield t
         # after the fuzzing: genuine telemetry still gets through (perhaps after a swallowed datagram)

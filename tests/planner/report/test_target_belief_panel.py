@@ -68,3 +68,13 @@ def test_the_heat_map_is_the_posterior_per_cell(uniform_run: tuple[object, Episo
     at_map = heat[round((mx - g.x_min_m) / g.cell_m), round((my - g.y_min_m) / g.cell_m)]
     assert at_map == heat.max() == pytest.approx(tb.weights.max(), rel=1e-12)
     assert ax.get_title() == f"target-location posterior, P(present) = {tb.p_present:.3f}"
+
+
+def test_a_known_point_target_gets_no_panel(tmp_path: Path) -> None:
+    """The paper's known target (one hypothesis, P1 = 1) leaves the run figure the map alone."""
+    mission, world = load_sim_mission(TINY)
+    res = run_episode(mission, world, 3)
+    tb = res.target_belief
+    assert tb is not None and len(tb.weights) == 1 and tb.p_present == 1.0
+    write_report(tmp_path, mission, 3, res.records, res.belief, {}, FigureOutput("svg", 80), target_belief=tb)
+    assert "target-location posterior" not in _svg_text(tmp_path / "trajectory.svg")
