@@ -57,6 +57,19 @@ GARBAGE: list[tuple[bytes, str, str]] = [
 ]
 
 
+def subscribed(mon: MonitorThread, pub: Any) -> None:
+    """Put a state of vehicle ``probe`` until the monitor shows it: from then on its subscription is on
+    the router (a put before that is dropped by Zenoh, not delayed), so no test message is lost."""
+    for _ in range(100):
+        pub.put(planner_state_key("probe"), state_payload(0, vehicle_id="probe"))
+        deadline = time.monotonic() + 0.2
+        while time.monotonic() < deadline:
+            if "probe" in mon.api_state()["vehicles"]:
+                return
+            time.sleep(0.02)
+    raise AssertionError("the monitor never received a state (its subscription did not reach the router)")
+
+
 def test_bad_payloads_on_the_real_key_are_counted_and_never_stop_the_server() -> None:
     key = planner_state_key("uav1")
     with (
@@ -64,7 +77,8 @@ def test_bad_payloads_on_the_real_key_are_counted_and_never_stop_the_server() ->
         zenoh_client(ep) as pub,
         MonitorThread(monitor_args(zenoh_connect=[ep])) as mon,
     ):
-        time.sleep(0.5)  # the subscription reaches the router
+        subscribed(mon, pub)  # the monitor's subscription has reached the router
+        base = mon.api_state()["totals"]
         pub.put(key, state_payload(0))
         for payload, _kind, _word in GARBAGE:
             pub.put(key, payload)
@@ -72,7 +86,7 @@ def test_bad_payloads_on_the_real_key_are_counted_and_never_stop_the_server() ->
 
         def seen() -> int:
             t = mon.api_state()["totals"]
-            return int(t["accepted"] + t["bad"] + t["unsupported"])
+            return int(sum(t[k] - base[k] for k in ("accepted", "bad", "unsupported")))
 
         wait_until(lambda: seen() == len(GARBAGE) + 2, 20.0, "every message counted")
         snap = mon.api_state()
@@ -82,7 +96,8 @@ def test_bad_payloads_on_the_real_key_are_counted_and_never_stop_the_server() ->
         assert c["accepted"] == 2
         assert c["bad"] == sum(k == "bad" for _, k, _ in GARBAGE)
         assert c["unsupported"] == sum(k == "unsupported" for _, k, _ in GARBAGE)
-        assert snap["totals"] == {"accepted": 2, "bad": c["bad"], "unsupported": c["unsupported"]}
+        totals = {k: snap["totals"][k] - base[k] for k in ("accepted", "bad", "unsupported")}
+        assert totals == {"accepted": 2, "bad": c["bad"], "unsupported": c["unsupported"]}
         with urllib.request.urlopen(mon.url, timeout=5) as r:  # the page is still served
             assert b"radarnav monitor" in r.read()
 
@@ -148,10 +163,15 @@ def test_websocket_sends_a_snapshot_with_history_then_each_state_and_each_refusa
         zenoh_client(ep) as pub,
         MonitorThread(monitor_args(zenoh_connect=[ep])) as mon,
     ):
-        time.sleep(0.5)
+        subscribed(mon, pub)
         for k in range(3):
             pub.put(key, state_payload(k, vehicle_id="uav7"))
-        wait_until(lambda: mon.api_state()["totals"]["accepted"] == 3, 10.0, "three states")
+
+        def accepted() -> int:
+            v = mon.api_state()["vehicles"].get("uav7")
+            return 0 if v is None else int(v["counters"]["accepted"])
+
+        wait_until(lambda: accepted() == 3, 10.0, "three states")
         pushes = [state_payload(3, vehicle_id="uav7"), b"garbage", state_payload(4, vehicle_id="uav7")]
         msgs = asyncio.run(_ws_session(mon.url, pushes, pub, key))
     snap = msgs[0]

@@ -151,8 +151,8 @@ def test_a_blocked_put_never_delays_the_setpoint_stream(
 
     monkeypatch.setattr(RadarLink, "publish_state", slow_router_put)
     monkeypatch.setattr(in_process, "SPEEDUP", FAST_SPEEDUP)  # the puts block in wall time all the same
-    f = asyncio.run(fly(_short_mission(tmp_path, 4), 0, tmp_path / "run"))
-    assert f.result.status == "completed" and f.result.steps_done == 4, f.result
+    f = asyncio.run(fly(_short_mission(tmp_path, 6), 0, tmp_path / "run"))  # >= 4 puts inside the stream
+    assert f.result.status == "completed" and f.result.steps_done == 6, f.result
     assert len(blocks) >= 5, blocks  # the per-step ones at least
     rate_hz = f.mission.flight.setpoint_rate_hz
     sends = np.asarray(f.streamer.send_times)
@@ -167,7 +167,7 @@ def test_a_blocked_put_never_delays_the_setpoint_stream(
     assert checked >= 4, checked
     assert len(sends) - 1 >= 0.9 * rate_hz * (sends[-1] - sends[0]), (len(sends), sends[-1] - sends[0])
     recorded = [decode_state(line) for line in (f.out / PLANNER_STATE_FILE).read_bytes().splitlines()]
-    assert recorded[-1].phase == "done" and recorded[-1].step == 4
+    assert recorded[-1].phase == "done" and recorded[-1].step == 6
     dropped = recorded[-1].fields["link"]["states_dropped"]
     assert len(recorded) + dropped == recorded[-1].fields["seq"] + 1, (len(recorded), dropped)
 
