@@ -357,6 +357,11 @@ def test_checkpoint_write_failure_holds_and_keeps_the_last_checkpoint(tmp_path: 
     with rig(tmp_path) as r:
         d = r.daemon()
         r.wait_steps(3, d)
+        deadline = time.monotonic() + 30
+        cp = r.out / "checkpoint.json"  # written atomically; step 3's follows its step-log line
+        while not cp.exists() or json.loads(cp.read_text())["agent"]["step"] < 3:
+            assert time.monotonic() < deadline and d.poll() is None, r.log()
+            time.sleep(0.005)
         blocker = r.out / ".checkpoint.json.tmp"
         while True:  # the daemon's own temporary file may exist for an instant
             try:
