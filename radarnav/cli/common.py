@@ -80,17 +80,22 @@ def seed(text: str) -> int:
     return v
 
 
-def speedup(text: str) -> float:
-    """Simulated clock / wall clock: a finite number with 0 < x <= SPEEDUP_MAX."""
+def rate_factor(text: str, name: str, limit: float) -> float:
+    """A finite number with 0 < x <= ``limit`` (``name`` in the error: speedup, speed)."""
     try:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(v) or not 0.0 < v <= SPEEDUP_MAX:
+    if not math.isfinite(v) or not 0.0 < v <= limit:
         raise argparse.ArgumentTypeError(
-            f"expected a finite number with 0 < speedup <= {SPEEDUP_MAX:g}, got {text!r}"
+            f"expected a finite number with 0 < {name} <= {limit:g}, got {text!r}"
         )
     return v
+
+
+def speedup(text: str) -> float:
+    """Simulated clock / wall clock: a finite number with 0 < x <= SPEEDUP_MAX."""
+    return rate_factor(text, "speedup", SPEEDUP_MAX)
 
 
 #: Upper bound of ``--wait-s`` (an hour: a start-up wait beyond it is a configuration error).

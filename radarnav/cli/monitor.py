@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from planner.validation import ConfigError
-from radarnav.cli.common import add_zenoh_args, wait_seconds, zenoh_config_from_args
+from radarnav.cli.common import add_zenoh_args, rate_factor, wait_seconds, zenoh_config_from_args
 
 log = logging.getLogger(__name__)
 
@@ -44,15 +44,7 @@ def http_address(text: str) -> tuple[str, int]:
 
 
 def speed(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(v) or not 0.0 < v <= SPEED_MAX:
-        raise argparse.ArgumentTypeError(
-            f"expected a finite number with 0 < speed <= {SPEED_MAX:g}, got {text!r}"
-        )
-    return v
+    return rate_factor(text, "speed", SPEED_MAX)
 
 
 def stale_seconds(text: str) -> float:
