@@ -23,6 +23,11 @@ class RewardConfig(BaseModel):
     mode: Literal["scaled", "paper_raw", "linear", "gain"] = Field("scaled", description="r_map (D.3)")
     w_map: float = Field(1.0, ge=0, description="weight of the mapping reward")
     w_d: float = Field(1.0, ge=0, description="weight of the detection reward P_D")
+    continuation: Literal["none", "rollout"] = Field(
+        "none",
+        description="look-ahead beyond T_H: none (the paper) or rollout: the first move of the best of "
+        "the plan + greedy, greedy and sweep trajectories to the mission end under the model (E.11)",
+    )
 
 
 class PolicyConfig(BaseModel):

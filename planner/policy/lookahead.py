@@ -35,6 +35,7 @@ recomputes each node's predicted entropy from scratch on the whole grid.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +45,7 @@ from planner.math.lattice import HOVER_INDEX, action_set, move_admissible
 from planner.math.target_belief import TargetBelief
 from planner.policy.base import Choice, Policy, PolicyInput, hover_choice, q_moves_of
 from planner.policy.rewards import Q_TOL, PositionData, RewardModel, choose_first_within
+from planner.policy.rollout import PathModel, first_action, rollout_choice
 from planner.policy.search_tables import DecisionTables
 
 _PACK_BITS = 62  # pack a sorted multiset into one int64 while P**T stays below 2**62
@@ -56,15 +58,45 @@ class SearchResult:
     q_actions: tuple[float, ...]  # best Q per first action (-inf: inadmissible or pruned)
     n_evaluated: int  # node rewards evaluated (distinct multisets for option A)
     n_pruned: int = 0
+    #: the positions of a best sequence of the chosen action (its first point is the move's)
+    plan_m: tuple[tuple[float, float], ...] = ()
 
 
 def _hover_result(n_actions: int) -> SearchResult:
     return SearchResult(HOVER_INDEX, None, tuple([-math.inf] * n_actions), 0, 0)
 
 
-def _finish(q_actions: np.ndarray, n_eval: int, n_pruned: int) -> SearchResult:
+Plan = tuple[tuple[float, float], ...]
+
+
+def _finish(
+    q_actions: np.ndarray, n_eval: int, n_pruned: int, plan: Callable[[int], Plan] | None = None
+) -> SearchResult:
     a = choose_first_within(q_actions)
-    return SearchResult(a, float(q_actions[a]), tuple(float(v) for v in q_actions), n_eval, n_pruned)
+    plan_m: Plan = ()
+    if plan is not None:
+        plan_m = plan(a)
+    return SearchResult(a, float(q_actions[a]), tuple(float(v) for v in q_actions), n_eval, n_pruned, plan_m)
+
+
+def _plan_of(
+    s: DecisionTables, levels: Sequence[tuple[np.ndarray, ...]], vals: list[np.ndarray], action: int
+) -> tuple[tuple[float, float], ...]:
+    """A best sequence of first action ``action``: from the root, at each level the first edge within
+    ``Q_TOL`` of the best discounted return of the current state's subtree."""
+    out: list[tuple[float, float]] = []
+    state = 0
+    for t, (e_s, e_a, st_inv, _r, e_q) in enumerate(levels):
+        sel = np.flatnonzero(e_a == action) if t == 0 else np.flatnonzero(e_s == state)
+        if len(sel) == 0 or not np.isfinite(vals[t][sel]).any():
+            break
+        k = int(sel[choose_first_within(vals[t][sel])])
+        q = int(e_q[k])
+        out.append((float(s.xs[q]), float(s.ys[q])))
+        state = int(st_inv[k])
+        if state < 0:
+            break
+    return tuple(out)
 
 
 def _pack(sorted_rows: np.ndarray, base: int) -> np.ndarray:
@@ -137,7 +169,7 @@ def search(
     st_ms = np.zeros(1, dtype=np.int64)
     st_S = np.zeros((1, 0), dtype=np.int64)
     st_best = np.zeros(1)
-    levels: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    levels: list[tuple[np.ndarray, ...]] = []
     n_eval = n_pruned = 0
     for t in range(1, T + 1):
         rows = s.root if t == 1 else s.nxt[st_pos]
@@ -170,7 +202,7 @@ def search(
             new_index = np.where(keep, np.cumsum(keep) - 1, -1)
             st_inv = new_index[st_inv]
             c_pos, c_ms, c_S, st_best = c_pos[keep], c_ms[keep], c_S[keep], c_best[keep]
-        levels.append((e_s, e_a, st_inv, r_e))
+        levels.append((e_s, e_a, st_inv, r_e, e_q))
         if keep_state:
             assert states is not None
             ms_M1, ms_M0, ms_Hb = states
@@ -181,15 +213,17 @@ def search(
     # backward pass: best discounted return of each state's subtree
     V = np.zeros(int(levels[-1][2].max()) + 1)  # leaves: no future
     q_actions = np.full(s.n_act, -math.inf)
+    vals: list[np.ndarray] = [np.zeros(0)] * T
     for t in range(T, 0, -1):
-        e_s, e_a, st_inv, r_e = levels[t - 1]
+        e_s, e_a, st_inv, r_e, _ = levels[t - 1]
         child_v = np.where(st_inv >= 0, V[np.maximum(st_inv, 0)], -math.inf)
         val = gamma ** (t - 1) * r_e + child_v
+        vals[t - 1] = val
         if t > 1:
             V = _segment_max(val, e_s, int(e_s.max()) + 1)
         else:
             q_actions[e_a] = val
-    return _finish(q_actions, n_eval, n_pruned)
+    return _finish(q_actions, n_eval, n_pruned, lambda a: _plan_of(s, levels, vals, a))
 
 
 def _search_plugin(s: DecisionTables, gamma: float) -> SearchResult:
@@ -224,18 +258,20 @@ def _search_plugin(s: DecisionTables, gamma: float) -> SearchResult:
                 Ec[sel[:, None], li[None, :]] = enew
         n_eval += n_e
         r_e = model.reward(Hc, Hs[e_s], s.pd[e_q])
-        levels.append((e_s, e_a, np.arange(n_e), r_e))
+        levels.append((e_s, e_a, np.arange(n_e), r_e, e_q))
         Ls, Es, Hs, st_pos = Lc, Ec, Hc, e_q
     V = np.zeros(len(levels[-1][2]))
     q_actions = np.full(s.n_act, -math.inf)
+    vals: list[np.ndarray] = [np.zeros(0)] * s.T
     for t in range(s.T, 0, -1):
-        e_s, e_a, st_inv, r_e = levels[t - 1]
+        e_s, e_a, st_inv, r_e, _ = levels[t - 1]
         val = gamma ** (t - 1) * r_e + V[st_inv]
+        vals[t - 1] = val
         if t > 1:
             V = _segment_max(val, e_s, int(e_s.max()) + 1)
         else:
             q_actions[e_a] = val
-    return _finish(q_actions, n_eval, 0)
+    return _finish(q_actions, n_eval, 0, lambda a: _plan_of(s, levels, vals, a))
 
 
 def brute_force(
@@ -257,6 +293,7 @@ def brute_force(
     occ = np.asarray(logodds) > 0.0
     h0 = model.entropy(logodds)
     best = np.full(len(actions), -math.inf)
+    plans: dict[int, tuple[tuple[float, float], ...]] = {}
     count = [0]
 
     def pd_at(p: PositionData) -> float:
@@ -266,7 +303,9 @@ def brute_force(
         pos: tuple[float, float], path: list[PositionData], depth: int, first: int, g: float, h_prev: float
     ) -> None:
         if depth == horizon:
-            best[first] = max(best[first], g)
+            if g > best[first]:  # the first best sequence in lexicographic order
+                best[first] = g
+                plans[first] = tuple((q.x_m, q.y_m) for q in path)
             return
         if depth == 0:
             cands = [a for a in range(len(actions)) if mask[a]]
@@ -285,7 +324,7 @@ def brute_force(
             rec(nxt, new_path, depth + 1, a if depth == 0 else first, g + gamma**depth * r, h)
 
     rec(position_m, [], 0, -1, 0.0, h0)
-    return _finish(best, count[0], 0)
+    return _finish(best, count[0], 0, lambda a: plans.get(a, ()))
 
 
 class Lookahead(Policy):
@@ -326,4 +365,18 @@ class Lookahead(Policy):
             res = search(
                 self.model, lo, inp.position_m, inp.mask, T, self.gamma, self.hover, self.prune, inp.target
             )
-        return Choice(res.action, res.q, res.n_evaluated, q_moves_of(res.q_actions))
+        action = res.action
+        remaining = inp.steps - inp.step
+        if self.rollout and remaining >= 2 and res.plan_m:
+            pm = PathModel(self.model, lo, inp.target, self.gamma)
+            _, traj, _ = rollout_choice(pm, inp.position_m, inp.history_m, inp.mask, res.plan_m, remaining)
+            a = first_action(inp.position_m, traj[0], action_set(self.hover))
+            if a < len(inp.mask) and inp.mask[a] and np.isfinite(res.q_actions[a]):
+                action = a
+        q = res.q if action == res.action else res.q_actions[action]
+        return Choice(action, q, res.n_evaluated, q_moves_of(res.q_actions))
+
+    @property
+    def rollout(self) -> bool:
+        """The rollout over base heuristics beyond T_H is on (``reward.continuation``, E.11; option A)."""
+        return self.model.reward_cfg.continuation == "rollout" and self.model.predicted == "A"
