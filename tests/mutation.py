@@ -49,6 +49,9 @@ class Module:
     path: str
     tests: tuple[str, ...]
     functions: tuple[str, ...] = ("*",)
+    #: mutants tested at once, as a multiple of ``--max-children``: more than 1 for a module whose
+    #: tests mostly wait (a flight waits on the vehicle), so its mutants share the cores
+    children_factor: int = 1
 
 
 MODULES: tuple[Module, ...] = (
@@ -179,6 +182,8 @@ MODULES: tuple[Module, ...] = (
         ),
         # the setpoint path: guard, decide off the loop, stream, arrival (its rule is arrival.py's)
         ("MissionDaemon._guard", "MissionDaemon._fly", "MissionDaemon._arrived"),
+        # its flights use about a quarter of a core each (375 CPU s in 725 s with 2 at once)
+        children_factor=2,
     ),
 )
 
@@ -251,7 +256,8 @@ def run_module(module: Module, root: Path, max_children: int, keep: bool) -> dic
     work = _scratch(module, root)
     try:
         globs = [_mangled(module, f) for f in module.functions]
-        run = _mutmut(work, "run", "--max-children", str(max_children), *globs)
+        children = max_children * module.children_factor
+        run = _mutmut(work, "run", "--max-children", str(children), *globs)
         results = _mutmut(work, "results", "--all", "true").stdout
         status: dict[str, str] = {}
         for line in results.splitlines():
@@ -282,6 +288,7 @@ def run_module(module: Module, root: Path, max_children: int, keep: bool) -> dic
             "survived": survived,
             "other": {k: v for k, v in counts.items() if k not in ("killed", "timeout", "survived")},
             "killed_pct": round(100.0 * (killed + timeout) / scored, 1) if scored else None,
+            "max_children": children,
             "seconds": round(time.monotonic() - started, 1),
             # CPU of mutmut and every process it ran (all waited for): the machine's load aside
             "cpu_seconds": round(_children_cpu_s() - cpu_started, 1),

@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import logging
 import shutil
 import socket
+import threading
 from collections.abc import AsyncIterator, Callable, Coroutine
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -330,15 +332,32 @@ def test_second_daemon_refuses_and_sends_nothing_and_the_first_completes(tmp_pat
 
 def test_second_daemon_with_take_over_flies_on(tmp_path: Path) -> None:
     """With --take-over, daemon B (resuming A's checkpoint in its own run directory) takes the vehicle
-    armed in OFFBOARD over; A is stopped once B commands, and B completes the mission."""
+    armed in OFFBOARD over from A, whose planner is wedged after step 3 while it still streams its
+    setpoint (a fake: the reason to take over; without it A flies on while B starts, and B's start
+    check rightly refuses a vehicle that is no longer at the checkpoint's point); A is stopped once
+    B commands, and B completes the mission."""
     mission = load_mission(DEFAULT)
     out_a, out_b = tmp_path / "a", tmp_path / "b"
+    wedge = threading.Event()
+
+    def checkpoint_step() -> int:
+        with contextlib.suppress(OSError, ValueError, KeyError):
+            return int(json.loads((out_a / "checkpoint.json").read_text())["agent"]["step"])
+        return -1
 
     async def main() -> tuple[DaemonResult, int]:
         async with rig(mission) as r:
             a, link_a, radar_a = r.daemon(out_a, transmit=False)
+            real_decide = a.agent.decide
+
+            def wedged_decide(proximity: Any) -> Any:  # runs on the daemon's executor thread
+                if a.agent.step >= 3:
+                    wedge.wait(60.0)
+                return real_decide(proximity)
+
+            a.agent.decide = wedged_decide  # type: ignore[method-assign]
             fly_a = asyncio.create_task(fly(a, link_a, radar_a, out_a))
-            while len(steps(out_a)) < 3:
+            while checkpoint_step() < 3:
                 assert not fly_a.done(), fly_a
                 await asyncio.sleep(0.05)
             out_b.mkdir()
@@ -351,6 +370,7 @@ def test_second_daemon_with_take_over_flies_on(tmp_path: Path) -> None:
                 assert not fly_b.done(), fly_b.result()
                 await asyncio.sleep(0.01)
             fly_a.cancel()  # the other client stops once B owns the vehicle
+            wedge.set()
             await asyncio.gather(fly_a, return_exceptions=True)
             result_b = await fly_b
             return result_b, link_b.counters.frames_out
