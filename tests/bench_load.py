@@ -115,7 +115,7 @@ def run_offline(directory: Path, steps: int = STEPS, mark: int = MARK, seed: int
     mission = mission.model_copy(update={"steps": steps})
     truth, grid = world.occupancy(), mission.grid
     tracemalloc.start()
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.thread_time()
     sensors = WorldSensors(world, mission.radar)
     agent = Agent(mission, seed)
     base = tracemalloc.get_traced_memory()[0]
@@ -141,6 +141,7 @@ def run_offline(directory: Path, steps: int = STEPS, mark: int = MARK, seed: int
                 "positions_cached": len(agent.model._cache),
                 "distinct_points_visited": len(set(agent.history_m)),
                 "wall_s": time.perf_counter() - t0,
+                "cpu_s": time.thread_time() - cpu0,  # this loop's own CPU: the machine's load aside
             }
     tracemalloc.stop()
     a, b = probes[mark], probes[steps]
@@ -159,6 +160,7 @@ def run_offline(directory: Path, steps: int = STEPS, mark: int = MARK, seed: int
         "peak_traced_mb": b["traced_peak_mb"],
         "ru_maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "mean_step_s": b["wall_s"] / steps,
+        "mean_step_cpu_s": b["cpu_s"] / steps,
         "final_entropy_nats": agent.belief.entropy(),
     }
 

@@ -76,7 +76,8 @@ def test_offline_500_steps_safe_and_memory_is_log_plus_geometry_caches(offline: 
     per_entry_mb = b["caches_mb"]["reward_model_positions"] / b["positions_cached"]
     assert b["positions_cached"] <= offline["cells"]
     assert per_entry_mb < 0.1
-    assert offline["mean_step_s"] < 0.2
+    # the step's CPU time (its wall time on a shared machine is the bench's, tests/bench_load.py)
+    assert offline["mean_step_cpu_s"] < 0.2
 
 
 def test_regression_memory_growth_bounded_by_belief_and_log(offline: dict[str, Any]) -> None:

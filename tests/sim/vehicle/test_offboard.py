@@ -105,7 +105,8 @@ def test_offboard_lost_into_position_without_rc_lands_and_disarms() -> None:
         sinking = conn.recv("LOCAL_POSITION_NED", 5, lambda m: abs(m.vz - 0.7) < 1e-3)
         assert sinking is not None and (sinking.x, sinking.y) == pytest.approx((n, e), abs=1e-4)
         assert runner.v.armed and runner.v.mode_name == "POSCTL"
-        wait_for(lambda: not runner.v.armed, 20, "landing and auto-disarm")
+        # the recorded disarm (the listener runs on the vehicle's thread after the flag is set)
+        wait_for(lambda: any(not armed for _, _, armed, _ in states), 20, "landing and auto-disarm")
         touchdown = next(t for t, mode, armed, in_air in states if not in_air)
         disarmed = next(t for t, mode, armed, in_air in states if not armed)
         assert all(mode == "POSCTL" for t, mode, _, _ in states if t <= touchdown)
