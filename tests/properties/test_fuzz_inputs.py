@@ -317,7 +317,10 @@ def vehicle_datagrams(draw: st.DrawFn, target: VehicleTarget) -> list[tuple[str,
             data = draw(st.sampled_from(target.replays))
         else:  # concat (or a replay before any was recorded)
             kind = "concat"
-            data = mutate_frame(draw, target.good.frame(harmful)) + draw(st.binary(max_size=40))
+            frame = target.good.frame(harmful)
+            data = mutate_frame(draw, frame) + draw(st.binary(max_size=40))
+            if data.startswith(frame):  # the tail completed a truncated frame: the genuine one again
+                data = flip(data, len(frame) - 1)  # (1 in 256 per run: its last byte is its signature's)
         out.append((kind, data))
     return out
 
