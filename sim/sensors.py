@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.math.cache import LruCache
 from planner.math.detector import simulate_statistic
 from planner.math.grid import Grid
 from planner.math.lattice import admissible_mask
@@ -51,6 +52,13 @@ class WorldSensors:
         self.truth = world.occupancy()
         self._truth_flat = self.truth.ravel()
         self._fp = FootprintCache(radar, self.grid)
+        # the true world's verdicts per exact point (pure): the episodes of every policy in this world
+        # pass the same points (the start, the first moves); bounded like the footprints
+        self._proximity: LruCache[tuple[float, float, bool], np.ndarray] = LruCache(self.POINT_ENTRIES)
+        self._noncentrality: LruCache[tuple[float, float], tuple[float, bool]] = LruCache(self.POINT_ENTRIES)
+
+    #: points whose proximity verdict and noncentrality are kept
+    POINT_ENTRIES = 256
 
     def mean_snr(self, pose: Pose) -> np.ndarray:
         """X_bs of the true map at ``pose`` (with the occlusion option, only visible scatterers)."""
@@ -67,13 +75,28 @@ class WorldSensors:
 
     def proximity(self, x_m: float, y_m: float, hover: bool = False) -> np.ndarray:
         """Admissible-move mask from the true map (the proximity radar's verdict)."""
-        return admissible_mask(self.grid, self.truth, x_m, y_m, hover)
+        key = (x_m, y_m, hover)
+        mask = self._proximity.get(key)
+        if mask is None:
+            mask = admissible_mask(self.grid, self.truth, x_m, y_m, hover)
+            self._proximity.put(key, mask)
+        return mask.copy()
 
     def noncentrality(self, x_m: float, y_m: float) -> tuple[float, bool]:
         """lambda(true d, true LOS) at (x_m, y_m) and the true LOS (C.5); no target gives (0, False)."""
         tgt = self.world.target
         if tgt is None:
             return 0.0, False
+        key = (x_m, y_m)
+        hit = self._noncentrality.get(key)
+        if hit is None:
+            hit = self._noncentrality_at(x_m, y_m)
+            self._noncentrality.put(key, hit)
+        return hit
+
+    def _noncentrality_at(self, x_m: float, y_m: float) -> tuple[float, bool]:
+        tgt = self.world.target
+        assert tgt is not None
         los = bool(los_clear(self.grid, self.truth, np.array([[x_m, y_m]]), (tgt.x_m, tgt.y_m))[0])
         d = float(np.hypot(tgt.x_m - x_m, tgt.y_m - y_m))
         return float(self.world.link_budget.noncentrality(d, los)), los

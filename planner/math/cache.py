@@ -1,9 +1,16 @@
 """A bounded least-recently-used mapping for the per-position caches (memory must not grow with
-the ground covered by a long mission)."""
+the ground covered by a long mission), and the process-wide cache of pure geometry (docs/model.md
+E.5 item 2) shared by every agent, belief and sensor of one radar and grid.
+
+``LruCache`` is thread-safe (one lock per cache): the daemon decides on an executor thread while the
+in-process vehicle's radar plugin measures on the loop thread, and both reach the shared caches.
+"""
 
 from __future__ import annotations
 
+import threading
 from collections import OrderedDict
+from collections.abc import Callable
 from typing import Generic, TypeVar
 
 K = TypeVar("K")
@@ -18,25 +25,44 @@ class LruCache(Generic[K, V]):
             raise ValueError(f"max_entries must be >= 1, got {max_entries}")
         self.max_entries = max_entries
         self._data: OrderedDict[K, V] = OrderedDict()
+        self._lock = threading.Lock()
 
     def get(self, key: K) -> V | None:
-        value = self._data.get(key)
-        if value is not None:
-            self._data.move_to_end(key)
-        return value
+        with self._lock:
+            value = self._data.get(key)
+            if value is not None:
+                self._data.move_to_end(key)
+            return value
 
     def put(self, key: K, value: V) -> None:
-        self._data[key] = value
-        self._data.move_to_end(key)
-        while len(self._data) > self.max_entries:
-            self._data.popitem(last=False)
+        with self._lock:
+            self._data[key] = value
+            self._data.move_to_end(key)
+            while len(self._data) > self.max_entries:
+                self._data.popitem(last=False)
 
     def __len__(self) -> int:
         return len(self._data)
 
     def clear(self) -> None:
-        self._data.clear()
+        with self._lock:
+            self._data.clear()
 
     def as_dict(self) -> dict[K, V]:
         """A snapshot (for memory accounting and tests)."""
-        return dict(self._data)
+        with self._lock:
+            return dict(self._data)
+
+
+class SharedCache(LruCache[K, V]):
+    """A process-wide ``LruCache`` of a pure function of its key: ``get_or_compute`` returns the cached
+    value or computes, stores and returns it. Keys are exact (no rounding), so a hit returns what the
+    computation would have returned, bit for bit; two threads missing together both compute the
+    same value and one of them is kept."""
+
+    def get_or_compute(self, key: K, compute: Callable[[], V]) -> V:
+        value = self.get(key)
+        if value is None:
+            value = compute()
+            self.put(key, value)
+        return value

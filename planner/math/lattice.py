@@ -7,8 +7,10 @@ enabled the fifth action ``HOVER_INDEX`` stays in place. ``ACTION_NAMES`` names 
 
 Move rule (E.1): a move is admissible iff its destination lies inside the geofence and the
 destination cell and every cell centre it passes on the way (half-way, for 0.5 m cells) are free in
-the given map. ``move_admissible`` is the scalar form (one move), ``admissible`` the vectorised one
-(every point x every action); both call the one ``cell_free``. The first move of a step also obeys
+the given map. ``move_admissible`` is the scalar form (one move, ``cell_free_at`` per cell passed),
+``admissible`` the vectorised one (every point x every action, ``cell_free``); the two cell tests
+are the same arithmetic side by side (the scalar one avoids numpy on one point, ~30 us a call), and
+tests hold them equal. The first move of a step also obeys
 the proximity verdict (``first_moves``). The planner's setpoint guard, the policy, the offline
 simulator and the simulated proximity sensor all use this module.
 
@@ -172,6 +174,20 @@ def cell_free(grid: Grid, occupied: np.ndarray, xs: np.ndarray, ys: np.ndarray) 
     return out
 
 
+def cell_free_at(grid: Grid, occupied_flat: np.ndarray, x_m: float, y_m: float) -> bool:
+    """Scalar ``cell_free`` of one point (``occupied_flat``: the map as flat bools): the same
+    geofence test with ``tol_m`` = 1e-9 and the same cell index (``cell_flat``)."""
+    tol_m = 1e-9
+    if not (
+        grid.x_min_m - tol_m <= x_m <= grid.x_max_m + tol_m
+        and grid.y_min_m - tol_m <= y_m <= grid.y_max_m + tol_m
+    ):
+        return False
+    ix = min(max(math.floor((x_m - grid.x_min_m) / grid.cell_m + 0.5), 0), grid.nx - 1)
+    iy = min(max(math.floor((y_m - grid.y_min_m) / grid.cell_m + 0.5), 0), grid.ny - 1)
+    return not occupied_flat[ix * grid.ny + iy]
+
+
 def passed_fractions(cell_m: float, dx_m: float, dy_m: float) -> np.ndarray:
     """Fractions of a move at which it passes a cell centre, ending with 1 (the destination)."""
     n = max(1, int(round(max(abs(dx_m), abs(dy_m)) / cell_m)))
@@ -186,16 +202,18 @@ def move_admissible(
     With 0.5 m cells that is the destination and the intermediate cell half-way (the paper's rule);
     with finer cells every cell centre along the move is checked. Hover needs a free cell.
     """
-    f = passed_fractions(grid.cell_m, dx_m, dy_m)
-    return bool(cell_free(grid, occupied, x_m + f * dx_m, y_m + f * dy_m).all())
+    occ = np.asarray(occupied, dtype=bool).reshape(-1)
+    n = max(1, int(round(max(abs(dx_m), abs(dy_m)) / grid.cell_m)))  # as passed_fractions
+    return all(cell_free_at(grid, occ, x_m + (k / n) * dx_m, y_m + (k / n) * dy_m) for k in range(1, n + 1))
 
 
 def admissible_mask(
     grid: Grid, occupied: np.ndarray, x_m: float, y_m: float, hover: bool = False
 ) -> np.ndarray:
     """Boolean mask over ``action_set(hover)`` at one point (scalar rule, move by move)."""
+    occ = np.asarray(occupied, dtype=bool).reshape(-1)
     return np.array(
-        [move_admissible(grid, occupied, x_m, y_m, dx, dy) for dx, dy in action_set(hover)], dtype=bool
+        [move_admissible(grid, occ, x_m, y_m, dx, dy) for dx, dy in action_set(hover)], dtype=bool
     )
 
 

@@ -14,7 +14,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from planner.math.cache import LruCache
+from planner.math.cache import LruCache, SharedCache
 from planner.math.grid import Grid
 
 C_M_S = 299_792_458.0
@@ -256,8 +256,29 @@ def simulate_energy(radar: RadarConfig, x_bs: np.ndarray, rng: np.random.Generat
     return z * radar.noise_energy_j
 
 
+#: Footprints of every ``FootprintCache`` and reward model of the process (a few tens of kB each).
+SHARED_FOOTPRINT_ENTRIES = 256
+SHARED_FOOTPRINTS: SharedCache[tuple[RadarConfig, Grid, float, float, float], Footprint] = SharedCache(
+    SHARED_FOOTPRINT_ENTRIES
+)
+
+
+def shared_footprint(radar: RadarConfig, grid: Grid, pose: Pose) -> Footprint:
+    """``footprint(radar, grid, pose)`` from the process-wide cache (keyed by the exact pose, so the
+    same arrays as a fresh computation); the arrays are read-only, shared by every caller."""
+
+    def compute() -> Footprint:
+        fp = footprint(radar, grid, pose)
+        for a in (fp.cells, fp.bins, fp.snr, fp.snr_update):
+            a.setflags(write=False)
+        return fp
+
+    return SHARED_FOOTPRINTS.get_or_compute((radar, grid, pose.x_m, pose.y_m, pose.yaw_rad), compute)
+
+
 class FootprintCache:
-    """Footprints of recently used scan positions (bounded; yaw only matters with ``front`` steering)."""
+    """Footprints of recently used scan positions (bounded; yaw only matters with ``front`` steering);
+    a miss is filled from the process-wide ``shared_footprint``."""
 
     MAX_ENTRIES = 64
 
@@ -271,7 +292,7 @@ class FootprintCache:
         key = (round(pose.x_m, 6), round(pose.y_m, 6), round(yaw, 6))
         fp = self._lru.get(key)
         if fp is None:
-            fp = footprint(self.radar, self.grid, Pose(pose.x_m, pose.y_m, yaw))
+            fp = shared_footprint(self.radar, self.grid, Pose(pose.x_m, pose.y_m, yaw))
             self._lru.put(key, fp)
         return fp
 

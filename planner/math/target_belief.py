@@ -146,7 +146,7 @@ def update(
             llr = np.logaddexp(np.log(pc) + l_clear, np.log1p(-pc) + l_blk)
     with np.errstate(divide="ignore"):
         lw = np.log(belief.weights) + llr
-    big_l = float(special.logsumexp(lw))  # ln sum_k w_k e^{l_k}
+    big_l = logsumexp(lw)  # ln sum_k w_k e^{l_k}
     # floors keep every hypothesis revivable (no weight or presence underflows to an exact 0 or 1)
     weights = np.exp(np.maximum(lw - big_l, LOG_WEIGHT_FLOOR))
     p = belief.p_present
@@ -161,9 +161,28 @@ def update(
     return TargetBelief(belief.points_m, weights, p_new)
 
 
+def logsumexp(a: np.ndarray) -> float:
+    """ln sum_k e^{a_k} of a 1-D array, the float of ``scipy.special.logsumexp(a)`` to the last bit
+    (the same steps: the maximum terms apart, ``log1p`` of the shifted rest, the direct form when that
+    is not finite) without its array-API overhead (about 0.5 ms per call on small arrays)."""
+    a = np.asarray(a, dtype=float).ravel()
+    if a.size == 0:
+        return -math.inf
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        a_max = a.max(keepdims=True)
+        top = a == a_max
+        m = np.sum(top, keepdims=True, dtype=float)
+        s = np.sum(np.exp(np.where(top, -np.inf, a) - a_max), keepdims=True)
+        s = np.where(s == 0, s, s / m)
+        out = np.log1p(s) + np.log(m) + a_max
+        if not np.isfinite(out[0]):
+            out = np.log(np.sum(np.exp(a), keepdims=True))
+    return float(out[0])
+
+
 def error_probability(p_detect: float, p_fa: float, p_present: float) -> float:
     """P_e = P01 P1 + P10 P0 = (1 - P_D) p_present + P_FA (1 - p_present) (paper eq. (pe))."""
     return float((1.0 - p_detect) * p_present + p_fa * (1.0 - p_present))
 
 
-__all__ = ["TargetBelief", "error_probability", "log_likelihood_ratio", "update"]
+__all__ = ["TargetBelief", "error_probability", "log_likelihood_ratio", "logsumexp", "update"]

@@ -37,14 +37,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.math.cache import LruCache
+from planner.math.cache import LruCache, SharedCache
 from planner.math.detector import LinkBudget, detection_probability, threshold
 from planner.math.entropy import entropy_of_logodds, sigmoid
 from planner.math.grid import Grid
 from planner.math.lattice import STEP_M
 from planner.math.los import los_clear, los_crossings, visible_cells
 from planner.math.los_table import OffsetRays
-from planner.math.radar import Pose, RadarConfig, footprint
+from planner.math.radar import Pose, RadarConfig, shared_footprint
 from planner.math.target_belief import TargetBelief
 from planner.policy.config import RewardConfig
 from planner.policy.target_rays import BATCH_CELLS, FarSums, RayBatch, TargetRays
@@ -111,6 +111,9 @@ def split_parts(
 
 
 POSITION_CACHE_ENTRIES = 256
+#: ``PositionData`` of every reward model of the process, keyed by the model's geometry parameters and
+#: the exact position (a pure function of them: a hit is bit for bit a fresh computation)
+SHARED_POSITIONS: SharedCache[tuple[object, ...], PositionData] = SharedCache(POSITION_CACHE_ENTRIES)
 GEOMETRY_CACHE_ENTRIES = 16  # decision positions whose belief-free tables are kept (a few MB each at T_H = 8)
 
 
@@ -123,6 +126,11 @@ def _centre_cells(grid: Grid, pts: np.ndarray) -> np.ndarray | None:
         return None
     return np.stack([iu, iv], axis=1).astype(np.int64)
 
+
+#: ``TargetRays`` of every reward model of the process, keyed like ``SHARED_POSITIONS``
+#: (only positions of at most ``SHARED_RAY_CELLS`` crossed cells: at most about 20 MB in all)
+SHARED_RAYS: SharedCache[tuple[object, ...], TargetRays] = SharedCache(64)
+SHARED_RAY_CELLS = 20_000
 
 RAY_CACHE_CELLS = 40_000_000  # crossed cells kept over all cached positions (8-byte cells: about 320 MB)
 
@@ -175,6 +183,7 @@ class RewardModel:
         per_position = max(1, n_k * (grid.nx + grid.ny) // 4)  # about the mean ray length in cells
         entries = int(max(8, min(POSITION_CACHE_ENTRIES, RAY_CACHE_CELLS // per_position)))
         self._rays: LruCache[tuple[float, float], TargetRays] = LruCache(entries)
+        self._share_rays = per_position <= SHARED_RAY_CELLS  # small rays only: bounded shared memory
         #: per decision position, T_H and hover: the belief-free tables of ``search_tables`` (E.5 item 2)
         self.geometry_cache: LruCache[tuple[float, float, int, bool], object]
         self.geometry_cache = LruCache(GEOMETRY_CACHE_ENTRIES)
@@ -185,18 +194,26 @@ class RewardModel:
         self._hyp_cells = None if self.target_points_m is None else _centre_cells(grid, self.target_points_m)
         self._offset_rays: OffsetRays | None = None
         self._lam_by_offset = self._contrast_by_offset = np.zeros(0)
+        #: what ``_compute_position`` depends on (the key of ``SHARED_POSITIONS``)
+        tgt = None if target_m is None else (float(target_m[0]), float(target_m[1]))
+        self._position_key = (grid, radar, self.clamp, paper_form, tgt, link, pfa)
+        #: what ``_compute_rays`` depends on (the key of ``SHARED_RAYS``)
+        pts = None if self.target_points_m is None else self.target_points_m.tobytes()
+        self._rays_key = (grid, link, pfa, self.split_m, pts)
 
     # --- per-position cache ---------------------------------------------------------------
     def position(self, x_m: float, y_m: float) -> PositionData:
         key = (round(x_m, 6), round(y_m, 6))
         pd = self._cache.get(key)
         if pd is None:
-            pd = self._compute_position(x_m, y_m)
+            pd = SHARED_POSITIONS.get_or_compute(
+                (*self._position_key, x_m, y_m), lambda: self._compute_position(x_m, y_m)
+            )
             self._cache.put(key, pd)
         return pd
 
     def _compute_position(self, x_m: float, y_m: float) -> PositionData:
-        fp = footprint(self.radar, self.grid, Pose(x_m, y_m, 0.0))
+        fp = shared_footprint(self.radar, self.grid, Pose(x_m, y_m, 0.0))
         mu1, mu0 = expected_llr(fp.snr_update, self.radar.n_pulses, self.paper_form)
         if self.paper_form:
             strong = np.zeros(mu1.shape, dtype=bool)
@@ -209,6 +226,8 @@ class RewardModel:
             lam = float(self.link.noncentrality(d, True))
             pd_clear = float(detection_probability(lam, self.xi, self.link.n_samples))
         parts = split_parts(fp.cells, mu1, mu0, strong)
+        for a in (mu1, mu0, strong, *parts):
+            a.setflags(write=False)  # shared by every reward model of the process
         return PositionData(
             x_m, y_m, fp.cells, mu1, mu0, strong, fp.bins, fp.snr, fp.snr_update, pd_clear, parts
         )
@@ -236,22 +255,31 @@ class RewardModel:
         key = (round(x_m, 6), round(y_m, 6))
         tr = self._rays.get(key)
         if tr is None:
-            pts = self.target_points_m
-            here = _centre_cells(self.grid, np.array([[x_m, y_m]]))
-            if self._hyp_cells is not None and here is not None:  # all on cell centres: the offset table
-                tab = self._table()
-                cell = (int(here[0, 0]), int(here[0, 1]))
-                ray, cells = tab.rays(cell, self._hyp_cells)
-                off = tab.offsets(cell, self._hyp_cells)
-                lam, contrast = self._lam_by_offset[off], self._contrast_by_offset[off]
+            if self._share_rays:
+                tr = SHARED_RAYS.get_or_compute(
+                    (*self._rays_key, x_m, y_m), lambda: self._compute_rays(x_m, y_m)
+                )
             else:
-                ray, cells = los_crossings(self.grid, np.broadcast_to(np.array([x_m, y_m]), pts.shape), pts)
-                d = np.hypot(pts[:, 0] - x_m, pts[:, 1] - y_m)
-                lam = np.asarray(self.link.noncentrality(d, True), dtype=float)
-                contrast = detection_probability(lam, self.xi, self.link.n_samples) - self.pd_blocked
-            tr = TargetRays.build(self.grid, (x_m, y_m), self.split_m, ray, cells, lam, contrast)
+                tr = self._compute_rays(x_m, y_m)
             self._rays.put(key, tr)
         return tr
+
+    def _compute_rays(self, x_m: float, y_m: float) -> TargetRays:
+        pts = self.target_points_m
+        assert pts is not None
+        here = _centre_cells(self.grid, np.array([[x_m, y_m]]))
+        if self._hyp_cells is not None and here is not None:  # all on cell centres: the offset table
+            tab = self._table()
+            cell = (int(here[0, 0]), int(here[0, 1]))
+            ray, cells = tab.rays(cell, self._hyp_cells)
+            off = tab.offsets(cell, self._hyp_cells)
+            lam, contrast = self._lam_by_offset[off], self._contrast_by_offset[off]
+        else:
+            ray, cells = los_crossings(self.grid, np.broadcast_to(np.array([x_m, y_m]), pts.shape), pts)
+            d = np.hypot(pts[:, 0] - x_m, pts[:, 1] - y_m)
+            lam = np.asarray(self.link.noncentrality(d, True), dtype=float)
+            contrast = detection_probability(lam, self.xi, self.link.n_samples) - self.pd_blocked
+        return TargetRays.build(self.grid, (x_m, y_m), self.split_m, ray, cells, lam, contrast)
 
     def _table(self) -> OffsetRays:
         """The offset table of the grid with lambda and P_D,clear - P_D,bl per offset (built once)."""
