@@ -53,6 +53,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from planner.math.cache import SharedCache
 from planner.math.grid import Grid
 from planner.math.radar import Pose
 
@@ -244,7 +245,7 @@ def first_moves(
     prox = prox.astype(bool)
     if len(prox) < n:
         prox = np.append(prox, True)
-    out: np.ndarray = prox & admissible(grid, occupied, np.array([x_m]), np.array([y_m]), hover)[0]
+    out: np.ndarray = prox & admissible_mask(grid, occupied, x_m, y_m, hover)  # the scalar rule, one point
     return out
 
 
@@ -290,18 +291,36 @@ class LatticeMap:
 
 
 def lattice_map(grid: Grid, occupied: np.ndarray, anchor_m: tuple[float, float]) -> LatticeMap:
-    i_lo, i_hi, j_lo, j_hi = Lattice(*anchor_m).index_bounds(grid)
-    x0, y0 = anchor_m
-    ii, jj = np.meshgrid(np.arange(i_lo, i_hi + 1), np.arange(j_lo, j_hi + 1), indexing="ij")
-    ij = np.stack([ii.ravel(), jj.ravel()], axis=1)
-    xs, ys = x0 + ij[:, 0] * STEP_M, y0 + ij[:, 1] * STEP_M
-    index = {(int(i), int(j)): k for k, (i, j) in enumerate(ij)}
+    xs, ys, ij, index, nb_all = _lattice_geometry(grid, anchor_m)
     adm = admissible(grid, occupied, xs, ys, hover=False)
-    nb = np.full(adm.shape, -1, dtype=np.int64)
-    for a, (di, dj) in enumerate(MOVE_OFFSETS):
-        for k in np.flatnonzero(adm[:, a]):
-            nb[k, a] = index.get((int(ij[k, 0]) + di, int(ij[k, 1]) + dj), -1)
+    nb: np.ndarray = np.where(adm, nb_all, -1)
     return LatticeMap(xs, ys, ij, nb, index)
+
+
+_LatticeGeometry = tuple[np.ndarray, np.ndarray, np.ndarray, dict[tuple[int, int], int], np.ndarray]
+#: the belief-free part of ``lattice_map`` per (grid, exact anchor), shared by every policy of the process
+_LATTICE_GEOMETRY: SharedCache[tuple[Grid, float, float], _LatticeGeometry] = SharedCache(32)
+
+
+def _lattice_geometry(grid: Grid, anchor_m: tuple[float, float]) -> _LatticeGeometry:
+    """(xs, ys, ij, index, neighbour of each point by each move or -1): read-only, cached."""
+
+    def compute() -> _LatticeGeometry:
+        i_lo, i_hi, j_lo, j_hi = Lattice(*anchor_m).index_bounds(grid)
+        x0, y0 = anchor_m
+        ii, jj = np.meshgrid(np.arange(i_lo, i_hi + 1), np.arange(j_lo, j_hi + 1), indexing="ij")
+        ij = np.stack([ii.ravel(), jj.ravel()], axis=1)
+        xs, ys = x0 + ij[:, 0] * STEP_M, y0 + ij[:, 1] * STEP_M
+        index = {(int(i), int(j)): k for k, (i, j) in enumerate(ij)}
+        nb_all = np.array(
+            [[index.get((int(i) + di, int(j) + dj), -1) for di, dj in MOVE_OFFSETS] for i, j in ij],
+            dtype=np.int64,
+        ).reshape(len(ij), len(MOVE_OFFSETS))
+        for a in (xs, ys, ij, nb_all):
+            a.setflags(write=False)
+        return xs, ys, ij, index, nb_all
+
+    return _LATTICE_GEOMETRY.get_or_compute((grid, float(anchor_m[0]), float(anchor_m[1])), compute)
 
 
 def bfs_first_move(

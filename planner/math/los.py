@@ -7,8 +7,11 @@ edge or a corner do not block.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from planner.math.cache import SharedCache
 from planner.math.grid import Grid
 
 
@@ -52,7 +55,53 @@ def _end_cells(grid: Grid, pts: np.ndarray) -> np.ndarray:
 def los_clear(
     grid: Grid, occupied: np.ndarray, origins_m: np.ndarray, target_m: tuple[float, float]
 ) -> np.ndarray:
-    """LOS from each origin ``(P, 2)`` to the target over the occupancy map ``(nx, ny)`` -> bool ``(P,)``."""
+    """LOS from each origin ``(P, 2)`` to the target over the occupancy map ``(nx, ny)`` -> bool ``(P,)``.
+
+    The same test as ``los_clear_direct``, through ``blocking_cells`` (the cells that would block each
+    segment, cached per segment): the belief changes every step, the geometry does not."""
+    origins = np.atleast_2d(np.asarray(origins_m, dtype=float))
+    tx, ty = float(target_m[0]), float(target_m[1])
+    if not (np.isfinite(origins).all() and math.isfinite(tx) and math.isfinite(ty)):
+        return los_clear_direct(grid, occupied, origins, target_m)
+    occ = np.asarray(occupied, dtype=bool).reshape(-1)
+    out = np.empty(origins.shape[0], dtype=bool)
+    for k, (ox, oy) in enumerate(origins.tolist()):
+        out[k] = not occ[blocking_cells(grid, (ox, oy), (tx, ty))].any()
+    return out
+
+
+#: blocking cells per segment (grid, origin, target), keyed exactly: a few hundred bytes each
+SHARED_BLOCKING: SharedCache[tuple[Grid, float, float, float, float], np.ndarray] = SharedCache(4096)
+
+
+def blocking_cells(grid: Grid, origin_m: tuple[float, float], target_m: tuple[float, float]) -> np.ndarray:
+    """Flat cells whose occupancy blocks the segment origin -> target under the rule of ``los_clear``
+    (its open square crossed, not an end cell): the Liang-Barsky test of every cell within one cell of
+    the segment's bounding box (a cell farther away is at least half a cell from the segment)."""
+
+    def compute() -> np.ndarray:
+        (ox, oy), (tx, ty), c = origin_m, target_m, grid.cell_m
+        i0 = max(0, math.floor((min(ox, tx) - grid.x_min_m) / c) - 1)
+        i1 = min(grid.nx - 1, math.ceil((max(ox, tx) - grid.x_min_m) / c) + 1)
+        j0 = max(0, math.floor((min(oy, ty) - grid.y_min_m) / c) - 1)
+        j1 = min(grid.ny - 1, math.ceil((max(oy, ty) - grid.y_min_m) / c) + 1)
+        ii, jj = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1), indexing="ij")
+        cand = (ii * grid.ny + jj).ravel()
+        lo, hi = _boxes(grid, cand)
+        o, t = np.array([[ox, oy]]), np.array([tx, ty])
+        hit = _crossing(o[:, None, :], t[None, None, :], lo[None], hi[None])[0]
+        ends = (cand == _end_cells(grid, o)[0]) | (cand == _end_cells(grid, t[None])[0])
+        cells: np.ndarray = cand[hit & ~ends]
+        cells.setflags(write=False)
+        return cells
+
+    return SHARED_BLOCKING.get_or_compute((grid, *origin_m, *target_m), compute)
+
+
+def los_clear_direct(
+    grid: Grid, occupied: np.ndarray, origins_m: np.ndarray, target_m: tuple[float, float]
+) -> np.ndarray:
+    """``los_clear`` tested against the occupied cells directly (the reference; non-finite input)."""
     origins = np.atleast_2d(np.asarray(origins_m, dtype=float))
     occ = np.flatnonzero(np.asarray(occupied, dtype=bool).ravel())
     if occ.size == 0:

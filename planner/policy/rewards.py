@@ -47,7 +47,7 @@ from planner.math.los_table import OffsetRays
 from planner.math.radar import Pose, RadarConfig, shared_footprint
 from planner.math.target_belief import TargetBelief
 from planner.policy.config import RewardConfig
-from planner.policy.target_rays import BATCH_CELLS, FarSums, RayBatch, TargetRays
+from planner.policy.target_rays import BATCH_CELLS, FarSums, RayBatch, TargetRays, centre_cells
 
 #: Absolute tolerance for Q-value ties (see the module docstring).
 Q_TOL = 1e-9
@@ -111,24 +111,12 @@ def split_parts(
 
 
 POSITION_CACHE_ENTRIES = 256
-#: ``PositionData`` of every reward model of the process, keyed by the model's geometry parameters and
-#: the exact position (a pure function of them: a hit is bit for bit a fresh computation)
+#: ``PositionData`` of every model of the process by the model's parameters and the exact position
 SHARED_POSITIONS: SharedCache[tuple[object, ...], PositionData] = SharedCache(POSITION_CACHE_ENTRIES)
 GEOMETRY_CACHE_ENTRIES = 16  # decision positions whose belief-free tables are kept (a few MB each at T_H = 8)
 
 
-def _centre_cells(grid: Grid, pts: np.ndarray) -> np.ndarray | None:
-    """(i, j) of each point if every point is a cell centre (within 1e-9 m), else None."""
-    u = (pts[:, 0] - grid.x_min_m) / grid.cell_m
-    v = (pts[:, 1] - grid.y_min_m) / grid.cell_m
-    iu, iv = np.round(u), np.round(v)
-    if np.abs(u - iu).max() * grid.cell_m > 1e-9 or np.abs(v - iv).max() * grid.cell_m > 1e-9:
-        return None
-    return np.stack([iu, iv], axis=1).astype(np.int64)
-
-
-#: ``TargetRays`` of every reward model of the process, keyed like ``SHARED_POSITIONS``
-#: (only positions of at most ``SHARED_RAY_CELLS`` crossed cells: at most about 20 MB in all)
+#: ``TargetRays`` likewise, of positions of at most ``SHARED_RAY_CELLS`` crossed cells (<= ~20 MB)
 SHARED_RAYS: SharedCache[tuple[object, ...], TargetRays] = SharedCache(64)
 SHARED_RAY_CELLS = 20_000
 
@@ -191,13 +179,12 @@ class RewardModel:
         self.split_m = float(radar.r_max_m) + 5.0 * STEP_M
         self._far = FarSums(grid)
         self._batches: LruCache[tuple[tuple[float, float], ...], RayBatch] = LruCache(16)
-        self._hyp_cells = None if self.target_points_m is None else _centre_cells(grid, self.target_points_m)
+        self._hyp_cells = None if self.target_points_m is None else centre_cells(grid, self.target_points_m)
         self._offset_rays: OffsetRays | None = None
         self._lam_by_offset = self._contrast_by_offset = np.zeros(0)
-        #: what ``_compute_position`` depends on (the key of ``SHARED_POSITIONS``)
+        # what ``_compute_position`` / ``_compute_rays`` depend on: the keys of the shared caches
         tgt = None if target_m is None else (float(target_m[0]), float(target_m[1]))
         self._position_key = (grid, radar, self.clamp, paper_form, tgt, link, pfa)
-        #: what ``_compute_rays`` depends on (the key of ``SHARED_RAYS``)
         pts = None if self.target_points_m is None else self.target_points_m.tobytes()
         self._rays_key = (grid, link, pfa, self.split_m, pts)
 
@@ -267,7 +254,7 @@ class RewardModel:
     def _compute_rays(self, x_m: float, y_m: float) -> TargetRays:
         pts = self.target_points_m
         assert pts is not None
-        here = _centre_cells(self.grid, np.array([[x_m, y_m]]))
+        here = centre_cells(self.grid, np.array([[x_m, y_m]]))
         if self._hyp_cells is not None and here is not None:  # all on cell centres: the offset table
             tab = self._table()
             cell = (int(here[0, 0]), int(here[0, 1]))

@@ -96,23 +96,32 @@ class DecisionTables:
         width = M1.shape[1] if keep else 0
         states = (np.empty((m, width)), np.empty((m, width)), np.empty((m, width)))
         L = self.model.clamp
+        # flat gathers with one linear index per (row, cell): the same values as Hb[rows, si] etc.
+        n_cols = M1.shape[1]
+        M1f, M0f, Hbf = M1.reshape(-1), M0.reshape(-1), Hb.reshape(-1)
         for lo in range(0, m, _CHUNK):
             sl = slice(lo, min(m, lo + _CHUNK))
             pmc, qc = pm[sl], q[sl]
-            rows = pmc[:, None]
+            base = (pmc * n_cols)[:, None]
             si, wi = self.S_idx[qc], self.W_idx[qc]
-            d = (self.hsat[si] - Hb[rows, si]).sum(axis=1)
-            m1 = M1[rows, wi] + self.W_m1[qc]
-            m0 = M0[rows, wi] + self.W_m0[qc]
+            lin_s, lin_w = base + si, base + wi
+            d = (self.hsat[si] - Hbf[lin_s]).sum(axis=1)
+            m1 = M1f[lin_w] + self.W_m1[qc]
+            m0 = M0f[lin_w] + self.W_m0[qc]
             hw = hbar(self.lU[wi], self.bU[wi], m1, m0, L)
-            d += (hw - Hb[rows, wi]).sum(axis=1)
+            d += (hw - Hbf[lin_w]).sum(axis=1)
             Hc[sl] = H[pmc] + d
             if keep:
-                r = np.arange(len(pmc))[:, None]
-                a1, a0, ah = M1[pmc], M0[pmc], Hb[pmc]
-                a1[r, si], a0[r, si], ah[r, si] = math.inf, -math.inf, self.hsat[si]
-                a1[r, wi], a0[r, wi], ah[r, wi] = m1, m0, hw
-                states[0][sl], states[1][sl], states[2][sl] = a1, a0, ah
+                # the parents' rows straight into the output block, then the visited cells
+                a1, a0, ah = states[0][sl], states[1][sl], states[2][sl]
+                np.take(M1, pmc, axis=0, out=a1)
+                np.take(M0, pmc, axis=0, out=a0)
+                np.take(Hb, pmc, axis=0, out=ah)
+                out_base = (np.arange(len(pmc)) * width)[:, None]
+                out_s, out_w = (out_base + si).ravel(), (out_base + wi).ravel()
+                a1f, a0f, ahf = a1.reshape(-1), a0.reshape(-1), ah.reshape(-1)
+                a1f[out_s], a0f[out_s], ahf[out_s] = math.inf, -math.inf, self.hsat[si].ravel()
+                a1f[out_w], a0f[out_w], ahf[out_w] = m1.ravel(), m0.ravel(), hw.ravel()
         return Hc, (states if keep else None)
 
     # --- bounds (E.5 item 5) -------------------------------------------------------------------

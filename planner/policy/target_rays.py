@@ -21,6 +21,16 @@ from planner.math.grid import Grid
 SMALL_RAYS = 4096
 
 
+def centre_cells(grid: Grid, pts: np.ndarray) -> np.ndarray | None:
+    """(i, j) of each point if every point is a cell centre (within 1e-9 m), else None."""
+    u = (pts[:, 0] - grid.x_min_m) / grid.cell_m
+    v = (pts[:, 1] - grid.y_min_m) / grid.cell_m
+    iu, iv = np.round(u), np.round(v)
+    if np.abs(u - iu).max() * grid.cell_m > 1e-9 or np.abs(v - iv).max() * grid.cell_m > 1e-9:
+        return None
+    return np.stack([iu, iv], axis=1).astype(np.int64)
+
+
 def _segments(lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(rays with at least one cell, their first entries): the arguments of ``reduceat``."""
     crossing = np.flatnonzero(lengths > 0)
