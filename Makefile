@@ -4,7 +4,7 @@ VENV    ?= .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 OUT     ?= runs/demo
-TEST_WORKERS ?= 2
+TEST_WORKERS ?= 4
 
 .PHONY: demo test lint bench clean venv
 
@@ -34,6 +34,8 @@ lint: $(STAMP)
 
 # The suite on TEST_WORKERS processes (pytest-xdist); tests that share an expensive module fixture
 # are one xdist_group and run on one worker (--dist loadgroup), in the order of tests/conftest.py.
+# Four workers on two cores: about half of the suite's time is waiting on simulated flights, which
+# the other workers fill (docs/testing.md, "Suite time").
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
