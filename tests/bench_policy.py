@@ -3,8 +3,9 @@
 Decision latency is measured on the decision states of real episodes (beliefs, positions and proximity
 verdicts met along look-ahead missions), after one warm-up pass that fills the per-position caches
 (footprints and mu are cached for the whole episode, so a mission pays that cost once per new
-position). The brute-force ratio uses the same states in the same run. Run alone with
-``python -m tests.bench_policy``.
+position). The process-wide geometry caches (footprints, position data, rays, LOS blocking cells:
+``planner.math.cache.SharedCache``) are emptied before the cold pass too. The brute-force ratio uses
+the same states in the same run. Run alone with ``python -m tests.bench_policy``.
 """
 
 from __future__ import annotations
@@ -18,9 +19,11 @@ from typing import Any
 import numpy as np
 
 from planner.agent import Agent
+from planner.math import lattice, los, radar
 from planner.math.radar import Pose
 from planner.mission import Mission, mission_from_data
 from planner.mission_policy import reward_model
+from planner.policy import rewards
 from planner.policy.config import DEFAULT_HORIZON, lookahead_preset
 from planner.policy.lookahead import brute_force, search
 from planner.random_streams import STREAM_DETECTOR, STREAM_RADAR, step_rng
@@ -53,6 +56,18 @@ def _states(mission: Mission, world: World, seeds: range) -> list[State]:
     return out
 
 
+def _clear_shared() -> None:
+    """Empty the process-wide geometry caches (a cold pass starts from nothing)."""
+    for cache in (
+        radar.SHARED_FOOTPRINTS,
+        rewards.SHARED_POSITIONS,
+        rewards.SHARED_RAYS,
+        los.SHARED_BLOCKING,
+        lattice._LATTICE_GEOMETRY,
+    ):
+        cache.clear()
+
+
 def _latency(mission: Mission, states: list[State], horizon: int, engine: str = "levels") -> dict[str, Any]:
     model = reward_model(mission)
     p = mission.policy
@@ -67,6 +82,7 @@ def _latency(mission: Mission, states: list[State], horizon: int, engine: str = 
 
     model._cache.clear()
     model.geometry_cache.clear()
+    _clear_shared()
     cold = np.array([once(s) for s in states]) * 1e3  # first pass fills the per-position caches
     t = np.array([once(s) for s in states]) * 1e3
     return {
@@ -129,6 +145,7 @@ def _belief_latency(mission: Mission, states: list[BeliefState], horizon: int) -
         search(model, s[0], s[1], s[2], horizon, p.gamma, p.hover, p.prune, s[3])
         return time.perf_counter() - t0
 
+    _clear_shared()
     cold = np.array([once(s) for s in states]) * 1e3
     t = np.array([once(s) for s in states]) * 1e3
     return {
