@@ -23,7 +23,18 @@ def entropy_of_logodds(logodds: np.ndarray | float) -> np.ndarray:
     """h(sig(l)) computed stably from log-odds: ln(1+e^l) - l sig(l)."""
     lo = np.asarray(logodds, dtype=float)
     a = np.abs(lo)
-    return np.log1p(np.exp(-a)) + a * sigmoid(-a)
+    if a.ndim == 0:
+        return np.log1p(np.exp(-a)) + a * sigmoid(-a)
+    # the same operations in place (sigmoid(-a) = 1 / (1 + e^a)): fewer temporaries on the search's arrays
+    s = np.exp(a)
+    s += 1.0
+    np.divide(1.0, s, out=s)
+    s *= a
+    out = np.negative(a)
+    np.exp(out, out=out)
+    np.log1p(out, out=out)
+    out += s
+    return out
 
 
 def map_entropy(belief: np.ndarray) -> float:
