@@ -73,6 +73,7 @@ MODULES: tuple[Module, ...] = (
             "admissible",
             "first_moves",
             "cell_free",
+            "cell_free_at",
             "inside",
             "cell_flat",
             "passed_fractions",

@@ -40,6 +40,11 @@ def test_the_geofence_edge_is_inside_within_its_tolerance() -> None:
     assert lt.inside(grid, edges[:, 0], edges[:, 1], tol).all()
     outside = np.array([[-3.0 - 1e-6, 5.0], [3.0 + 1e-6, 5.0], [0.0, 2.0 - 1e-6], [0.0, 8.0 + 1e-6]])
     assert not lt.inside(grid, outside[:, 0], outside[:, 1], tol).any()
+    # the one-point rule (cell_free_at) has the same edge: the tolerance's own boundary is inside
+    free = np.zeros(grid.n_cells, dtype=bool)
+    assert all(lt.cell_free_at(grid, free, float(x), float(y)) for x, y in edges)
+    assert not any(lt.cell_free_at(grid, free, float(x), float(y)) for x, y in outside)
+    assert lt.cell_free(grid, free, edges[:, 0], edges[:, 1]).all()
 
 
 def test_the_start_cell_is_not_a_passed_cell() -> None:
