@@ -94,15 +94,16 @@ def test_disk_full_mid_mission_holds_keeps_the_last_checkpoint_and_the_old_repor
 
 
 def _rmtree_while_flying(r: Rig) -> None:
-    """``shutil.rmtree`` of --out, retried while the daemon still creates files in it."""
+    """``shutil.rmtree`` of --out, retried until the directory itself is gone: the daemon still
+    creates files in it ("Directory not empty") and renames its temporary files (a file listed
+    by rmtree is gone when it gets to it: FileNotFoundError, the directory still there)."""
     for _ in range(200):
         try:
             shutil.rmtree(r.out)
-            return
-        except FileNotFoundError:
-            return
-        except OSError:  # "Directory not empty": a file created between listing and rmdir
+        except OSError:
             time.sleep(0.005)
+        if not r.out.exists():
+            return
     raise AssertionError("could not delete the run directory")
 
 
