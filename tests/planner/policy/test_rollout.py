@@ -38,20 +38,18 @@ def _agent_mask(case: Case) -> np.ndarray:
     return case.mask(False) & admissible_mask(case.model.grid, case.logodds > 0.0, *case.position_m, False)
 
 
-def _option_a(seed: int) -> Case | None:
-    case = random_case(seed)
-    return None if case.model.predicted == "B" or not _agent_mask(case).any() else case
+def _option_a_cases() -> list[Case]:
+    """The cases of ``SEEDS`` with option A and an admissible first move: at least 15 of them."""
+    cases = [c for c in map(random_case, SEEDS) if c.model.predicted != "B" and _agent_mask(c).any()]
+    assert len(cases) >= 15
+    return cases
 
 
 @pytest.mark.parametrize("horizon", [1, 3, 4])
 def test_plan_is_a_best_sequence_of_the_chosen_move(horizon: int) -> None:
     """The plan starts with the chosen move, has T_H points one move apart, and its value under
     ``PathModel`` (the option-A reward of that sequence) is the search's and brute force's Q."""
-    checked = 0
-    for seed in SEEDS:
-        case = _option_a(seed)
-        if case is None:
-            continue
+    for case in _option_a_cases():
         mask = _agent_mask(case)
         args = (case.model, case.logodds, case.position_m, mask, horizon, 0.89, False)
         res = search(*args, prune=True)
@@ -63,16 +61,10 @@ def test_plan_is_a_best_sequence_of_the_chosen_move(horizon: int) -> None:
             steps = np.abs(np.diff(np.array([case.position_m, *r.plan_m]), axis=0)).sum(axis=1)
             assert np.all((steps == 1.0) | (steps == 0.0)), case.label  # moves of 1 m, or a stay
             assert r.q is not None and abs(pm.value(r.plan_m) - r.q) <= TOL, case.label
-        checked += 1
-    assert checked >= 15
 
 
 def test_greedy_candidate_starts_with_the_greedy_baselines_move() -> None:
-    checked = 0
-    for seed in SEEDS:
-        case = _option_a(seed)
-        if case is None:
-            continue
+    for case in _option_a_cases():
         inp = _input(case)
         pm = PathModel(case.model, case.logodds, None, 0.89)
         ctx = RolloutContext(pm, case.position_m, inp.mask)
@@ -81,18 +73,12 @@ def test_greedy_candidate_starts_with_the_greedy_baselines_move() -> None:
         want = Greedy(case.model).choose(inp).action
         assert first_action(case.position_m, path.positions[0], action_set(False)) == want, case.label
         assert abs(pm.value(path.positions) - path.value) <= TOL, case.label
-        checked += 1
-    assert checked >= 15
 
 
 def test_sweep_candidate_follows_the_sweep_baseline() -> None:
     """Flown step by step on a belief that does not change, the sweep baseline takes the moves of
     the virtual sweep (the same lanes, detours and progress rule on the MAP map)."""
-    checked = 0
-    for seed in SEEDS:
-        case = _option_a(seed)
-        if case is None:
-            continue
+    for case in _option_a_cases():
         pm = PathModel(case.model, case.logodds, None, 0.89)
         occ = case.logodds > 0.0
         start = case.position_m
@@ -108,8 +94,6 @@ def test_sweep_candidate_follows_the_sweep_baseline() -> None:
             hist.append(nxt)
             flown.append(nxt)
         assert flown == virtual, case.label
-        checked += 1
-    assert checked >= 15
 
 
 def _belief(case: Case) -> OccupancyGrid:
@@ -119,11 +103,7 @@ def _belief(case: Case) -> OccupancyGrid:
 
 
 def test_rollout_takes_the_best_candidate_and_an_admissible_move() -> None:
-    checked = 0
-    for seed in SEEDS:
-        case = _option_a(seed)
-        if case is None:
-            continue
+    for case in _option_a_cases():
         inp = _input(case)
         res = search(case.model, case.logodds, case.position_m, inp.mask, 3, 0.89, False)
         pm = PathModel(case.model, case.logodds, None, 0.89)
@@ -142,8 +122,6 @@ def test_rollout_takes_the_best_candidate_and_an_admissible_move() -> None:
         )
         choice = Lookahead(model, horizon=3).choose(inp)
         assert inp.mask[choice.action], case.label
-        checked += 1
-    assert checked >= 15
 
 
 def test_rollout_is_off_by_default_and_named_in_the_reward_config() -> None:
