@@ -75,11 +75,9 @@ class WorldSensors:
 
     def proximity(self, x_m: float, y_m: float, hover: bool = False) -> np.ndarray:
         """Admissible-move mask from the true map (the proximity radar's verdict)."""
-        key = (x_m, y_m, hover)
-        mask = self._proximity.get(key)
-        if mask is None:
-            mask = admissible_mask(self.grid, self.truth, x_m, y_m, hover)
-            self._proximity.put(key, mask)
+        mask = self._proximity.get_or_compute(
+            (x_m, y_m, hover), lambda: admissible_mask(self.grid, self.truth, x_m, y_m, hover)
+        )
         return mask.copy()
 
     def noncentrality(self, x_m: float, y_m: float) -> tuple[float, bool]:
@@ -87,12 +85,7 @@ class WorldSensors:
         tgt = self.world.target
         if tgt is None:
             return 0.0, False
-        key = (x_m, y_m)
-        hit = self._noncentrality.get(key)
-        if hit is None:
-            hit = self._noncentrality_at(x_m, y_m)
-            self._noncentrality.put(key, hit)
-        return hit
+        return self._noncentrality.get_or_compute((x_m, y_m), lambda: self._noncentrality_at(x_m, y_m))
 
     def _noncentrality_at(self, x_m: float, y_m: float) -> tuple[float, bool]:
         tgt = self.world.target

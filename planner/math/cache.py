@@ -53,16 +53,16 @@ class LruCache(Generic[K, V]):
         with self._lock:
             return dict(self._data)
 
-
-class SharedCache(LruCache[K, V]):
-    """A process-wide ``LruCache`` of a pure function of its key: ``get_or_compute`` returns the cached
-    value or computes, stores and returns it. Keys are exact (no rounding), so a hit returns what the
-    computation would have returned, bit for bit; two threads missing together both compute the
-    same value and one of them is kept."""
-
     def get_or_compute(self, key: K, compute: Callable[[], V]) -> V:
+        """The cached value of ``key``, or ``compute()`` stored and returned (``compute`` pure: two
+        threads missing together both compute the same value and one of them is kept)."""
         value = self.get(key)
         if value is None:
             value = compute()
             self.put(key, value)
         return value
+
+
+class SharedCache(LruCache[K, V]):
+    """A process-wide ``LruCache`` of a pure function of its key, read with ``get_or_compute``. Keys
+    are exact (no rounding), so a hit returns what the computation would have returned, bit for bit."""
