@@ -35,6 +35,21 @@ class SimHandle:
     proc: subprocess.Popen[bytes]
 
 
+def wait_radar_alive(endpoint: str, timeout_s: float, log_path: Path) -> None:
+    """Wait until a client of the sim's router ``endpoint`` sees the radar's liveliness token
+    (``radarnav/<id>/alive``): the pair is wired when a client can route to the plugin."""
+    from planner.protocol.zenoh_config import KEY_PREFIX, client_config, open_session
+
+    deadline = time.monotonic() + max(timeout_s, 1.0)
+    with open_session(client_config(endpoint)) as session:
+        while time.monotonic() < deadline:
+            replies = session.liveliness().get(f"{KEY_PREFIX}/*/alive", timeout=1.0)
+            if any(r.ok is not None for r in replies):
+                return
+            time.sleep(0.05)
+    raise ConfigError(f"the simulated radar's liveliness token is not seen on {endpoint}; see {log_path}")
+
+
 @contextlib.contextmanager
 def bundled_sim(
     mission: Path,
@@ -70,6 +85,7 @@ def bundled_sim(
             if time.monotonic() > deadline:
                 raise ConfigError(f"the simulated vehicle did not start within 30 s; see {log_path}")
             time.sleep(0.05)
+        wait_radar_alive(zenoh_ep, deadline - time.monotonic(), log_path)
         yield SimHandle(f"udpin:127.0.0.1:{udp_out}", zenoh_ep, udp_in, proc)
     finally:
         if proc.poll() is None:

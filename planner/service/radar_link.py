@@ -119,6 +119,7 @@ class RadarLink:
         self.last_rejection: str | None = None  # "reason: detail" of the latest rejected scan
         self.latest_scan: ScanMessage | None = None
         self.alive = False
+        self.alive_seen = False  # the plugin's liveliness token was seen at least once
         self._subscriber: zenoh.Subscriber[None] | None = None
         self._alive_sub: zenoh.Subscriber[None] | None = None
         self._state_pub: zenoh.Publisher | None = None
@@ -181,6 +182,7 @@ class RadarLink:
         if alive == self.alive:
             return
         self.alive = alive
+        self.alive_seen |= alive
         if alive:
             self.last_seq = self.last_pub_seq = None  # a (re)started plugin counts from 0 again
             log.info("radar %s: alive", self.vehicle_id)
@@ -191,6 +193,13 @@ class RadarLink:
                 self.on_alive_change(alive)
             except Exception:  # a broken callback must not kill the link
                 log.exception("on_alive_change callback failed")
+
+    def _liveliness_text(self) -> str:
+        """Whether the plugin's token was seen: "never" points at the Zenoh route, not the radar."""
+        key = alive_key(self.vehicle_id)
+        if self.alive:
+            return f"liveliness {key}: alive"
+        return f"liveliness {key}: " + ("lost" if self.alive_seen else "never seen (no route to the plugin?)")
 
     # --- scans --------------------------------------------------------------------------------
     def _validate(
@@ -296,6 +305,7 @@ class RadarLink:
             f"radar {self.vehicle_id}: no valid reply to {selector} within {timeout_s} s ({attempts} queries)"
             + (f"; errors: {errors[-3:]}" if errors else "")
             + f"; rejected so far: {dict(self.rejected) or 'none'}"
+            + f"; {self._liveliness_text()}"
             + (f"; last rejection: {self.last_rejection[:200]}" if self.last_rejection else "")
         )
 

@@ -44,6 +44,7 @@ def test_pyproject_lists_every_code_package_and_the_missions() -> None:
         "planner.missions.worlds",
         "planner.missions.trajectories",
         "planner.missions.scenarios",
+        "radarnav.monitor.static",  # the live page's files: a data directory, as setuptools wants it listed
     }
     assert conf["package-dir"] == {"planner.missions": "missions"}
 
@@ -149,7 +150,8 @@ def test_simulate_map_and_replay_by_name_from_a_temporary_directory(installed: t
     assert json.loads((work / "map3" / "map.json").read_text())["trajectory"] == "T3"
 
     r = _radarnav(installed, "replay", "default", "--quiet", "--out", "replay", timeout=400)
-    assert r.returncode == 0, r.stderr[-3000:]
+    sim_log = work / "replay" / "sim.log"
+    assert r.returncode == 0, r.stderr[-3000:] + "\nsim.log:\n" + sim_log.read_text()[-3000:]
     assert " INFO " not in r.stderr  # --quiet: warnings and errors only
     assert "run: default seed 0: completed" in r.stdout  # the one-line result stays
     s = json.loads((work / "replay" / "summary.json").read_text())

@@ -90,7 +90,7 @@ def test_bad_scans_are_rejected_and_counted_good_ones_delivered() -> None:
                 again = await link.request_scan(5, timeout_s=20)
                 assert again.seq == 12 and link.rejected[rj.STALE_SEQ] == want[rj.STALE_SEQ] + 1
                 # a reply of another step is never returned; a step nobody answers times out
-                with pytest.raises(RadarUnavailable, match="rejected so far"):
+                with pytest.raises(RadarUnavailable, match="rejected so far.*alive: never seen"):
                     await link.request_scan(99, timeout_s=0.3)
                 assert link.rejected[WRONG_STEP] == 1 and link.accepted == 3 and link.last_seq == 12
 
@@ -181,13 +181,15 @@ def test_request_scan_liveliness_and_state() -> None:
                 # error replies are counted
                 plugin.pose_source = lambda: None
                 plugin._latest = None
-                with pytest.raises(RadarUnavailable, match="no_pose"):
+                with pytest.raises(RadarUnavailable, match="no_pose.*uav1/alive: alive"):
                     await link.request_scan(4, timeout_s=0.6)
                 assert link.rejected[REPLY_ERROR] >= 1
                 # the plugin goes away: the token is deleted, ``alive`` and the callback follow
                 await plugin.close()
                 await async_wait_until(lambda: not link.alive, 20, "the token's deletion")
                 assert changes == [True, False]
+                with pytest.raises(RadarUnavailable, match="uav1/alive: lost"):
+                    await link.request_scan(4, timeout_s=0.3)
                 # a restarted plugin counts from seq 0 again: accepted, because the token came back
                 plugin2 = RadarPlugin(
                     ZenohOutbox(s_plugin, "uav1"),
