@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+import yaml
 import zenoh
 from pymavlink import mavutil
 
@@ -46,7 +47,7 @@ from tests.ports import free_tcp_port, free_udp_port
 pytestmark = pytest.mark.timeout(300)
 
 WORLD = ROOT / "missions" / "worlds" / "paper-room.yaml"
-SPEEDUP = 5.0
+SPEEDUP = 10.0
 VID = "uav1"
 EXIT_ABORTED = 3
 #: A daemon of the rig: a forked one (``tests.forked_daemon``) or a plain child process.
@@ -58,6 +59,7 @@ class Rig:
     sim: SimHandle
     session: zenoh.Session
     out: Path
+    mission: Path = DEFAULT
 
     @property
     def log_path(self) -> Path:
@@ -70,7 +72,7 @@ class Rig:
         """``radarnav run`` on the rig: forked from the preloaded fork server (``tests.forked_daemon``),
         or with ``forked=False`` a plain child that imports everything itself."""
         start = start_forked_daemon if forked else start_daemon
-        return start(DEFAULT, self.sim.mavlink, self.sim.zenoh, self.out, 0, *extra)
+        return start(self.mission, self.sim.mavlink, self.sim.zenoh, self.out, 0, *extra)
 
     def fault(self, **params: Any) -> dict[str, Any]:
         return inject_fault(self.session, VID, **params)
@@ -91,18 +93,30 @@ class Rig:
 
     def assert_complete_and_offline(self) -> None:
         live = steps(self.out)
-        assert [s["step"] for s in live] == list(range(13)), self.log()
-        assert_live_equals_offline(live, offline(DEFAULT, 0)[1])
+        mission, episode = offline(self.mission, 0)
+        assert [s["step"] for s in live] == list(range(mission.steps)), self.log()
+        assert_live_equals_offline(live, episode)
+
+
+def short_mission(tmp_path: Path, n_steps: int) -> Path:
+    """The rig's mission cut to ``n_steps`` steps (for the flights at speedup 1): the same rules."""
+    data = yaml.safe_load(DEFAULT.read_text())
+    data.update(name=f"{data['name']}-{n_steps}", steps=n_steps, world=str(WORLD))
+    path = tmp_path / f"{data['name']}.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
 
 
 @contextlib.contextmanager
-def rig(tmp_path: Path, sim_extra: list[str] | None = None, speedup: float = SPEEDUP) -> Iterator[Rig]:
+def rig(
+    tmp_path: Path, sim_extra: list[str] | None = None, speedup: float = SPEEDUP, mission: Path = DEFAULT
+) -> Iterator[Rig]:
     out = tmp_path / "run"
     out.mkdir()
-    with bundled_sim(DEFAULT, WORLD, 0, speedup, tmp_path / "sim.log", sim_extra) as sim:
+    with bundled_sim(mission, WORLD, 0, speedup, tmp_path / "sim.log", sim_extra) as sim:
         session = open_session(client_config(sim.zenoh))
         try:
-            yield Rig(sim, session, out)
+            yield Rig(sim, session, out, mission)
         finally:
             session.close()
 
@@ -128,8 +142,8 @@ def test_mavlink_silence_short_the_vehicle_returns_to_offboard_and_the_mission_c
     the last setpoint the vehicle falls back to Position and, without RC, sinks for ~1 s; the stream
     heard again, it returns to OFFBOARD by itself (as observed on a PX4 v1.16 SIH SITL) unless the
     daemon's re-engage after the telemetry gap is first, climbs back and the mission completes equal
-    to the offline run."""
-    with rig(tmp_path, speedup=1.0) as r:
+    to the offline run (the mission cut to 6 steps: at speedup 1 each step is seconds of wall time)."""
+    with rig(tmp_path, speedup=1.0, mission=short_mission(tmp_path, 6)) as r:
         d = r.daemon()
         r.wait_steps(3, d)
         r.fault(kind="silence", seconds=2)
