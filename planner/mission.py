@@ -99,6 +99,17 @@ class BeliefConfig(BaseModel):
     paper_form: bool = Field(
         False, description="the paper's proportional form of eqs. (22)-(23) (reproduction only, B.3)"
     )
+    explain_away: bool = Field(
+        False,
+        description="the other cells of a range bin in both hypotheses with their expected echo under "
+        "the current belief (B.8); the paper's per-cell update when false",
+    )
+
+    @model_validator(mode="after")
+    def _one_form(self) -> BeliefConfig:
+        if self.paper_form and self.explain_away:
+            raise ValueError("explain_away is defined for the exact form: set paper_form: false")
+        return self
 
 
 class DetectorConfig(BaseModel):

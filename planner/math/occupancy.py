@@ -4,6 +4,10 @@ Per beam, with z = e/E_n and x = E_i(b)/E_n (so v0 = 1/Np, v1 = (1 + 2x)/Np in u
 
     llr_b = -(z - 1 - x)^2 Np / (2 (1 + 2x)) + (z - 1)^2 Np / 2 - 0.5 ln(1 + 2x)         (exact, default)
     llr_b = -(z - 1 - x)^2 Np / (1 + 2x) + (z - 1)^2 Np                               (paper_form)
+
+With ``explain_away`` (docs/model.md B.8) the other footprint cells of the cell's bin are in both
+hypotheses with their expected echo under the current belief, mu = sum_{j != i} b_j x_j(b):
+z - 1 is replaced by z - 1 - mu and the variances by (1 + 2 mu)/Np and (1 + 2 mu + 2x)/Np.
 """
 
 from __future__ import annotations
@@ -80,6 +84,25 @@ def cell_llr(radar: RadarConfig, fp: Footprint, energy_j: np.ndarray, paper_form
     return per_beam.sum(axis=0)
 
 
+def others_snr(radar: RadarConfig, fp: Footprint, belief_fp: np.ndarray) -> np.ndarray:
+    """mu[b, k]: the expected SNR of the other footprint cells in cell k's range bin, beam b (B.8)."""
+    w = fp.snr * belief_fp[None, :]  # (N_rot, N_fp): physical echo of every cell, weighted by b_j
+    n_rot, n_bins = w.shape[0], radar.n_bins
+    flat = (np.arange(n_rot)[:, None] * n_bins + fp.bins[None, :]).ravel()
+    per_bin = np.bincount(flat, weights=w.ravel(), minlength=n_rot * n_bins).reshape(n_rot, n_bins)
+    return np.maximum(per_bin[:, fp.bins] - w, 0.0)  # >= 0: the subtraction can leave -1e-16
+
+
+def cell_llr_explained(radar: RadarConfig, fp: Footprint, energy_j: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """LLR_i with the other cells' expected echo ``mu`` in both hypotheses (B.8, exact form)."""
+    z = energy_j[:, fp.bins] / radar.noise_energy_j - 1.0 - mu
+    x = fp.snr_update
+    np_ = radar.n_pulses
+    v0 = 1.0 + 2.0 * mu
+    per_beam = 0.5 * (z**2 * np_ / v0 - (z - x) ** 2 * np_ / (v0 + 2.0 * x)) - 0.5 * np.log1p(2.0 * x / v0)
+    return per_beam.sum(axis=0)
+
+
 class OccupancyGrid:
     """Log-odds belief over the grid (prior l = 0, b = 0.5) updated scan by scan (B.2, B.4)."""
 
@@ -89,13 +112,17 @@ class OccupancyGrid:
         radar: RadarConfig,
         clamp: float = CLAMP_DEFAULT,
         paper_form: bool = False,
+        explain_away: bool = False,
     ) -> None:
         if not clamp > 0:
             raise ValueError(f"clamp must be > 0, got {clamp!r}")
+        if paper_form and explain_away:
+            raise ValueError("explain_away is defined for the exact form only, not with paper_form")
         self.grid = grid
         self.radar = radar
         self.clamp = clamp
         self.paper_form = paper_form
+        self.explain_away = explain_away
         self.logodds = np.zeros(grid.shape)
         self.observed = np.zeros(grid.shape, dtype=bool)
         self._fp_cache = FootprintCache(radar, grid)
@@ -112,7 +139,11 @@ class OccupancyGrid:
         """
         energy = validate_scan(scan, self.radar, self.grid)
         fp = self.footprint(scan.pose)
-        llr = cell_llr(self.radar, fp, energy, self.paper_form)
+        if self.explain_away:
+            mu = others_snr(self.radar, fp, self.belief.reshape(-1)[fp.cells])
+            llr = cell_llr_explained(self.radar, fp, energy, mu)
+        else:
+            llr = cell_llr(self.radar, fp, energy, self.paper_form)
         cells = fp.cells
         if self.radar.occlusion:
             vis = visible_cells(self.grid, self.map_hat(), (scan.pose.x_m, scan.pose.y_m), cells)

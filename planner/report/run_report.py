@@ -121,7 +121,8 @@ def initial_state(mission: Mission, records: Sequence[Record]) -> dict[str, Any]
     from planner.mission_policy import reward_model
 
     prior = OccupancyGrid(
-        mission.grid, mission.radar, clamp=mission.belief.clamp, paper_form=mission.belief.paper_form
+        mission.grid, mission.radar, clamp=mission.belief.clamp, paper_form=mission.belief.paper_form,
+            explain_away=mission.belief.explain_away,
     )
     model = reward_model(mission)
     planned = float(model.detection_reward([model.position(*mission.start_m)], prior.map_hat())[0])

@@ -4,10 +4,24 @@ import math
 
 import numpy as np
 import pytest
+from scipy.stats import norm
 
 from planner.math.grid import Grid
-from planner.math.occupancy import CLAMP_DEFAULT, OccupancyGrid, Scan, ScanError, cell_llr
-from planner.math.radar import Pose, RadarConfig, footprint, mean_bin_snr, simulate_energy
+from planner.math.occupancy import (
+    CLAMP_DEFAULT,
+    OccupancyGrid,
+    Scan,
+    ScanError,
+    cell_llr,
+    cell_llr_explained,
+    others_snr,
+)
+from planner.math.radar import Footprint, Pose, RadarConfig, footprint, mean_bin_snr, simulate_energy
+from planner.mission import BeliefConfig
+from planner.trajectory import load_trajectory
+from sim.mapping import MapMetrics, map_along
+from sim.world import load_world
+from tests.paths import REPO_ROOT
 
 
 def _scan(radar: RadarConfig, grid: Grid, truth: np.ndarray, pose: Pose, rng: np.random.Generator) -> Scan:
@@ -122,3 +136,77 @@ def test_pose_just_outside_the_geofence_is_a_valid_scan() -> None:
     energy = np.full((8, 30), radar.noise_energy_j)
     og.update(Scan(energy, Pose(10.37, 5.12)))
     assert og.observed.any()
+
+
+# --- explain_away (docs/model.md B.8) -------------------------------------------------------------
+
+
+def _random_footprint_case(seed: int) -> tuple[RadarConfig, Grid, Footprint, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    radar, grid = RadarConfig(array=("4x4", "10x10")[seed % 2]), Grid()
+    truth = rng.random(grid.shape) < 0.15
+    pose = Pose(float(rng.uniform(1, 9)), float(rng.uniform(1, 9)))
+    fp = footprint(radar, grid, pose)
+    energy = simulate_energy(radar, mean_bin_snr(radar, fp, truth.ravel()), rng)
+    return radar, grid, fp, energy, rng.random(fp.cells.size)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_others_snr_is_the_belief_weighted_echo_of_the_other_cells_of_the_bin(seed: int) -> None:
+    radar, _, fp, _, b = _random_footprint_case(seed)
+    mu = others_snr(radar, fp, b)
+    want = np.zeros_like(mu)
+    for k in range(fp.cells.size):  # the definition, one cell at a time
+        same = (fp.bins == fp.bins[k]) & (np.arange(fp.cells.size) != k)
+        want[:, k] = (fp.snr[:, same] * b[same]).sum(axis=1)
+    np.testing.assert_allclose(mu, want, rtol=1e-12, atol=1e-12)
+    assert (mu >= 0).all()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_explained_llr_is_the_gaussian_log_ratio_and_the_per_cell_one_without_others(seed: int) -> None:
+    radar, _, fp, energy, b = _random_footprint_case(seed)
+    z = energy[:, fp.bins] / radar.noise_energy_j
+    x, n = fp.snr_update, radar.n_pulses
+    mu = others_snr(radar, fp, b)
+    h1 = norm.logpdf(z, 1 + mu + x, np.sqrt((1 + 2 * mu + 2 * x) / n))
+    h0 = norm.logpdf(z, 1 + mu, np.sqrt((1 + 2 * mu) / n))
+    np.testing.assert_allclose(
+        cell_llr_explained(radar, fp, energy, mu), (h1 - h0).sum(axis=0), rtol=1e-9, atol=1e-6
+    )
+    np.testing.assert_allclose(
+        cell_llr_explained(radar, fp, energy, np.zeros_like(mu)),
+        cell_llr(radar, fp, energy),
+        rtol=1e-12,
+        atol=1e-9,
+    )
+
+
+def test_explain_away_removes_the_ghosts_of_the_reference_scene() -> None:
+    """Paper room along T1-T3, 2 seeds each: the per-cell update's MAP map errs on 3-10 % of the
+    observed cells (B.6: range-bin ghosts of the walls); with the other cells explained away well
+    under 2 %, and the map no less certain (measured: docs/model.md B.8)."""
+    world = load_world(REPO_ROOT / "missions" / "worlds" / "paper-room.yaml")
+    for array in ("4x4", "10x10"):
+        radar = RadarConfig(array=array)
+        err = {False: [], True: []}
+        ent = {False: [], True: []}
+        for name in ("T1", "T2", "T3"):
+            positions = load_trajectory(name).positions_m()
+            for seed in range(2):
+                for ea in (False, True):
+                    m = MapMetrics.of(
+                        map_along(world, radar, positions, seed, explain_away=ea), world.occupancy()
+                    )
+                    err[ea].append(m.error_rate_observed)
+                    ent[ea].append(m.entropy_nats)
+        assert np.mean(err[False]) > 0.02, (array, err)
+        assert np.mean(err[True]) < 0.02 and np.mean(err[True]) < np.mean(err[False]) / 3, (array, err)
+        assert np.mean(ent[True]) <= np.mean(ent[False]), (array, ent)
+
+
+def test_explain_away_and_paper_form_exclude_each_other() -> None:
+    with pytest.raises(ValueError, match="explain_away"):
+        OccupancyGrid(Grid(), RadarConfig(), paper_form=True, explain_away=True)
+    with pytest.raises(ValueError, match="explain_away"):
+        BeliefConfig(paper_form=True, explain_away=True)
