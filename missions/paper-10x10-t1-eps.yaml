@@ -8,6 +8,7 @@ altitude_m: 1.5
 steps: 13
 radar: {array: "10x10"}
 detector: {pfa_target: 1.0e-3}
+belief: {explain_away: false}  # the paper's per-cell update, eqs. (21)-(23) (docs/model.md B.8)
 target_m: [10.0, 0.0]
 policy: {name: lookahead, horizon: 4, gamma: 0.89, epsilon: true, detection: paper}
 world: worlds/paper-room.yaml

@@ -100,15 +100,17 @@ class BeliefConfig(BaseModel):
         False, description="the paper's proportional form of eqs. (22)-(23) (reproduction only, B.3)"
     )
     explain_away: bool = Field(
-        False,
+        True,
         description="the other cells of a range bin in both hypotheses with their expected echo under "
-        "the current belief (B.8); the paper's per-cell update when false",
+        "the current belief (B.8); false: the paper's per-cell update (its missions pin it)",
     )
 
     @model_validator(mode="after")
     def _one_form(self) -> BeliefConfig:
         if self.paper_form and self.explain_away:
-            raise ValueError("explain_away is defined for the exact form: set paper_form: false")
+            if "explain_away" in self.model_fields_set:
+                raise ValueError("explain_away is defined for the exact form: set paper_form: false")
+            object.__setattr__(self, "explain_away", False)  # the paper's form is the paper's update
         return self
 
 

@@ -1,59 +1,18 @@
-"""Suite-wide configuration: the longest tests start first.
-
-``make test`` runs the suite on parallel workers (pytest-xdist, ``--dist loadgroup``), which hand out
-tests in collection order. A long test collected late would start near the end and run on alone; so
-the slowest tests (``pytest --durations``, 2 cores) are moved to the front, longest first. The order
-changes no result: no test depends on another's side effects.
+"""Suite-wide configuration: the order the parallel workers get the tests in (``tests.schedule``:
+long computing tests mixed with long waiting ones, from measured durations), and the recording of
+those durations (``RADARNAV_TIMINGS=FILE``).
 """
 
 from __future__ import annotations
 
+import os
+import resource
+import time
+from collections.abc import Iterator
+
 import pytest
 
-#: Node-id prefixes of the slowest tests (or ``@name``: the tests of xdist group ``name``), longest
-#: first; everything else keeps its collection order. The paper table's scenarios (CPU-bound, each on
-#: its own process pool) alternate with long flights (waiting on the simulator), so that while one
-#: worker computes a table the other flies.
-SLOW_FIRST = (
-    "@offline_paper_paper-10x10-t1",
-    "tests/sim/faults/test_daemon_faults.py::test_sigkill_20_times_at_random_steps",
-    "@offline_paper_paper-10x10-t2",
-    "tests/planner/service/test_load.py",
-    "@offline_paper_paper-10x10-t1-eps",
-    "tests/sim/faults/test_daemon_faults.py::test_mavlink_silence",
-    "@offline_paper_paper-10x10-t2-eps",
-    "@offline_paper_paper-4x4-t2",
-    "tests/properties/test_properties.py",
-    "@offline_paper_paper-4x4-t2-eps",
-    "tests/sim/faults/test_daemon_faults.py",
-    "@offline_paper_paper-4x4-t1",
-    "tests/planner/service/test_one_owner_cli.py",
-    "@offline_paper_paper-4x4-t1-eps",
-    "tests/planner/service/test_pilot_wins.py",
-    "tests/planner/policy/test_policy_safety.py",
-    "tests/project/test_example_rl.py",
-    "tests/planner/service/test_daemon_slow_disk.py",
-    "tests/sim/faults/test_run_directory_faults.py",
-    "tests/planner/service/test_service_live.py",
-    "tests/radarnav/test_packaging.py",
-    "tests/radarnav/test_cli_evaluate_backends.py",
-    "tests/radarnav/test_monitor_replay.py",
-    "tests/planner/service/test_stop_signals.py",
-    "tests/planner/service/test_mavlink_trust.py",
-    "tests/planner/service/test_scan_attacks.py",
-    "tests/planner/service/test_daemon_in_process.py",
-    "tests/properties/test_fuzz_inputs.py",
-)
-
-
-def slow_rank(nodeid: str, group: str | None = None) -> int:
-    """Position of ``nodeid`` (of xdist group ``group``) in ``SLOW_FIRST`` (``len(SLOW_FIRST)`` if it
-    is not listed)."""
-    tag = f"@{group}" if group else None
-    return next(
-        (i for i, key in enumerate(SLOW_FIRST) if key == tag or (key[0] != "@" and nodeid.startswith(key))),
-        len(SLOW_FIRST),
-    )
+from tests.schedule import Unit, descendants_cpu_s, load_timings, plan
 
 
 def _group(item: pytest.Item) -> str | None:
@@ -64,4 +23,35 @@ def _group(item: pytest.Item) -> str | None:
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    items.sort(key=lambda item: slow_rank(item.nodeid, _group(item)))  # stable: the rest keeps its order
+    """Hand the long units out mixed, computing with waiting (``tests.schedule``)."""
+    timings = load_timings()
+    units: dict[str, Unit] = {}
+    for item in items:
+        wall, cpu = timings.get(item.nodeid, (0.0, 0.0))
+        unit = units.setdefault(_group(item) or item.nodeid, Unit(_group(item) or item.nodeid, 0.0, 0.0))
+        unit.wall_s += wall
+        unit.cpu_s += cpu
+    rank = {u.key: i for i, u in enumerate(plan(list(units.values())))}
+    items.sort(key=lambda item: rank[_group(item) or item.nodeid])  # stable: a group keeps its order
+
+
+_TIMINGS_OUT = os.environ.get("RADARNAV_TIMINGS")
+
+
+if _TIMINGS_OUT:
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Iterator[None]:
+        """``RADARNAV_TIMINGS=FILE``: one row per test (CPU of the test process, CPU of its children
+        and their live descendants, wall s, node id) appended to ``FILE.<worker>`` for ``tests.schedule``."""
+
+        def cpu() -> tuple[float, float]:
+            own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+            return own.ru_utime + own.ru_stime, kids.ru_utime + kids.ru_stime + descendants_cpu_s(os.getpid())
+
+        (s0, c0), t0 = cpu(), time.monotonic()
+        yield
+        (s1, c1), wall = cpu(), time.monotonic() - t0
+        worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+        with open(f"{_TIMINGS_OUT}.{worker}", "a") as f:
+            f.write(f"{s1 - s0:.2f}\t{c1 - c0:.2f}\t{wall:.2f}\t{item.nodeid}\n")

@@ -210,3 +210,4 @@ def test_explain_away_and_paper_form_exclude_each_other() -> None:
         OccupancyGrid(Grid(), RadarConfig(), paper_form=True, explain_away=True)
     with pytest.raises(ValueError, match="explain_away"):
         BeliefConfig(paper_form=True, explain_away=True)
+    assert BeliefConfig().explain_away and not BeliefConfig(paper_form=True).explain_away
