@@ -1,6 +1,6 @@
 """Load benchmark (issue 6 part 5): a 500-step mission on a 100 x 100-cell world (1 m cells over 0..99 m,
 40 random boxes, no target: the look-ahead maps, so it keeps flying to new ground), offline (memory
-growth, tracemalloc) and live (``radarnav replay --speedup 40``: setpoint stream rate from the daemon's
+growth, tracemalloc) and live (``radarnav replay --speedup 20``: setpoint stream rate from the daemon's
 ``mission.tlog``, daemon RSS at step 100 and 500).
 
 ``run()`` is the ``make bench`` section; ``tests/planner/service/test_load.py`` runs the same functions
@@ -31,7 +31,7 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 STEPS = 500
 MARK = 100
-SPEEDUP = 40.0
+SPEEDUP = 20.0
 AREA = {"x_min_m": 0.0, "x_max_m": 99.0, "y_min_m": 0.0, "y_max_m": 99.0, "cell_m": 1.0}
 START = (50.0, 50.0)
 

@@ -87,7 +87,8 @@ def record_rows(paths: list[Path]) -> dict[str, tuple[float, float]]:
 
 if __name__ == "__main__":
     tests = record_rows([Path(p) for p in sys.argv[1:]])
-    TIMINGS_PATH.write_text(json.dumps({"tests": dict(sorted(tests.items()))}, indent=0) + "\n")
+    rows = ",\n".join(f"  {json.dumps(k)}: [{w}, {c}]" for k, (w, c) in sorted(tests.items()))
+    TIMINGS_PATH.write_text('{"tests": {\n' + rows + "\n}}\n")
     print(f"{len(tests)} long tests -> {TIMINGS_PATH}")
 
 

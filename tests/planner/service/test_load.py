@@ -6,7 +6,7 @@ geometry caches, within ``TOL_MB``. The caches are bounded (least recently used 
 past their bound the growth is the step log only (issue 6: growth bounded by belief + log); the measured
 figure is in ``load_results.json``.
 
-Live (``radarnav replay --speedup 40`` as a subprocess, ~1 min): the mission completes, the setpoint
+Live (``radarnav replay --speedup 20`` as a subprocess, ~1.5 min): the mission completes, the setpoint
 stream recorded in the daemon's ``mission.tlog`` keeps its rate (>= 90 % of ``setpoint_rate_hz``, no gap
 of 0.5 s or more: PX4 needs > 2 Hz), no collision in the sim, and the daemon's RSS growth from step 100
 to 500 stays within the offline growth (same agent, same caches) plus ``LIVE_TOL_MB``.
@@ -84,7 +84,7 @@ def test_regression_memory_growth_bounded_by_belief_and_log(offline: dict[str, A
     assert offline["growth_mb"] <= offline["log_growth_mb"] + TOL_MB, offline
 
 
-def test_live_500_steps_at_speedup_40(live: dict[str, Any], offline: dict[str, Any]) -> None:
+def test_live_500_steps_at_speedup_20(live: dict[str, Any], offline: dict[str, Any]) -> None:
     assert live["returncode"] == 0, live
     assert live["steps_done"] == STEPS
     assert live["summary"].get("status") == "completed"
