@@ -118,9 +118,9 @@ class StepRecord:
     @staticmethod
     def from_dict(d: dict[str, Any]) -> StepRecord:
         names = {f.name for f in fields(StepRecord)}
-        return StepRecord(
-            **{k: v for k, v in d.items() if k in names} | {"position_m": tuple(d["position_m"])}
-        )
+        known: dict[str, Any] = {k: v for k, v in d.items() if k in names}
+        known["position_m"] = tuple(d["position_m"])
+        return StepRecord(**known)
 
 
 class Agent:
