@@ -18,11 +18,12 @@ import pytest
 
 
 @contextlib.contextmanager
-def small_tmpfs(mount_point: Path, size_kib: int) -> Iterator[Path]:
-    """``mount -t tmpfs -o size=<size_kib>k`` on ``mount_point`` (created) for the block; unmounted after."""
+def small_tmpfs(mount_point: Path, size_kib: int, read_only: bool = False) -> Iterator[Path]:
+    """``mount -t tmpfs -o size=<size_kib>k[,ro]`` on ``mount_point`` (created) while the block runs."""
     mount_point.mkdir(parents=True, exist_ok=True)
+    options = f"size={size_kib}k,mode=0755" + (",ro" if read_only else "")
     proc = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", f"size={size_kib}k,mode=0755", "tmpfs", str(mount_point)],
+        ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(mount_point)],
         capture_output=True, text=True, check=False,
     )  # fmt: skip
     if proc.returncode != 0:

@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from radarnav.cli import main
+from tests.fs_helpers import small_tmpfs
 from tests.paths import REPO_ROOT
 
 ROOT = REPO_ROOT
@@ -148,12 +149,17 @@ def test_out_not_writable(
     assert list(parent.iterdir()) == []
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into mode-500 directories")
 def test_out_not_writable_for_real(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """No patched check: a mode-500 directory, or for root (who writes into those) a read-only tmpfs."""
     parent = tmp_path / "ro"
+    argv = ["simulate", str(DEFAULT), "--out", str(parent / "x")]
+    if os.geteuid() == 0:
+        with small_tmpfs(parent, 64, read_only=True):
+            _fails(capsys, argv, "--out", "not writable")
+        return
     parent.mkdir(mode=0o500)
     try:
-        _fails(capsys, ["simulate", str(DEFAULT), "--out", str(parent / "x")], "--out", "not writable")
+        _fails(capsys, argv, "--out", "not writable")
     finally:
         parent.chmod(0o700)
 
