@@ -68,6 +68,9 @@ __all__ = ["DaemonResult", "MissionAborted", "MissionDaemon", "VehicleNotOurs"]
 
 log = logging.getLogger("radarnav.daemon")
 
+#: take-off attempts when the vehicle disarms itself during one (landed after an offboard loss, it
+#: auto-disarms COM_DISARM_LAND seconds later: a resumed daemon can see it armed just before)
+TAKEOFF_TRIES = 3
 ARM_RETRY_S = 5.0  # PX4 refuses arming for a few seconds after boot while its estimator converges
 
 
@@ -219,16 +222,24 @@ class MissionDaemon:
 
     async def _engage(self) -> None:
         """Arm, take off, start the setpoint stream at the current mission point, switch to OFFBOARD."""
-        st = self.link.state
-        if not st.in_air:
+        for attempt in range(1, TAKEOFF_TRIES + 1):
+            st = self.link.state
+            if st.in_air:
+                break
             if not st.armed:
                 if st.mode_name == "OFFBOARD":  # PX4 shows OFFBOARD after a landing; it refuses to arm
                     await self.link.set_mode("AUTO.LOITER")  # there without setpoints: Hold first
                 await self._arm()
             self._enter_phase("taking off")
             self._commanding = True
-            if not await self.link.takeoff(self.mission.altitude_m, timeout_s=self.flight.step_timeout_s):
-                raise MissionAborted(f"takeoff failed: {self.link.last_failure or 'altitude not reached'}")
+            if await self.link.takeoff(self.mission.altitude_m, timeout_s=self.flight.step_timeout_s):
+                break
+            failure = self.link.last_failure or "altitude not reached"
+            if (
+                self.link.state.armed or attempt == TAKEOFF_TRIES
+            ):  # only a vehicle that disarmed itself is tried again
+                raise MissionAborted(f"takeoff failed: {failure}")
+            log.warning("takeoff attempt %d: %s; arming again", attempt, failure)
         self.offboard.reboots = self.link.state.reboots
         self.streamer.set(self._guard(self.agent.position_m))
         self.streamer.start()

@@ -151,7 +151,12 @@ class VehicleCommands:
         def reached(s: VehicleState) -> bool:
             return s.position_ned_m is not None and -s.position_ned_m[2] >= altitude_m - TAKEOFF_REACHED_M
 
-        if not await self.wait_for(reached, timeout_s):
+        # a landed vehicle may still disarm itself (PX4's COM_DISARM_LAND) just after accepting
+        if not await self.wait_for(lambda s: reached(s) or not s.armed, timeout_s) or not reached(self.state):
+            if not self.state.armed:
+                self.last_failure = f"takeoff to {target_amsl:.2f} m AMSL accepted, then the vehicle disarmed"
+                log.warning("%s", self.last_failure)
+                return False
             z = self.state.position_ned_m[2] if self.state.position_ned_m else math.nan
             self.last_failure = (
                 f"takeoff to {target_amsl:.2f} m AMSL accepted but height {-z:.2f} m after {timeout_s:g} s "

@@ -224,7 +224,9 @@ def test_mission_in_one_loop_completes_on_the_lattice_equal_to_offline(
     assert np.percentile(gaps, 99) < 0.1, np.percentile(gaps, 99)  # >= 10 Hz (20 Hz nominal)
 
     # the phases, in order, each once
-    phases = [r.getMessage()[len("phase: "):] for r in caplog.records if r.getMessage().startswith("phase: ")]
+    phases = [
+        r.getMessage()[len("phase: ") :] for r in caplog.records if r.getMessage().startswith("phase: ")
+    ]
     firsts = list(dict.fromkeys(phases))
     assert firsts[:5] == ["connecting", "arming", "taking off", "entering OFFBOARD", "flying"], phases
     assert "scanning" in firsts
@@ -328,3 +330,36 @@ def test_px4_stock_noise_completes_without_stalling(tmp_path: Path) -> None:
     assert mission.world_path is not None
     metrics = MapMetrics.of(agent.belief, load_world(mission.world_path).occupancy())
     assert metrics.error_rate_observed <= 0.10, metrics  # noise-free runs: 0.01-0.05
+
+
+def test_a_vehicle_that_disarms_itself_as_the_takeoff_arrives_is_armed_again(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """The race a resumed daemon met in a suite run: landed after an offboard loss, the vehicle was
+    armed when the daemon looked and auto-disarmed (COM_DISARM_LAND) just before the take-off
+    arrived; PX4 then accepts NAV_TAKEOFF and stays on the ground, disarmed. The daemon must see the
+    disarm, arm again and take off (not wait its step timeout and abort). FAKE, named: the real
+    vehicle cannot time its auto-disarm to one command on demand, so the test disarms it (the
+    vehicle's own force-disarm, as COM_DISARM_LAND does) right before the first take-off is applied."""
+    caplog.set_level(logging.WARNING, "radarnav.daemon")
+    takeoffs: list[bool] = []  # armed when each take-off was applied
+
+    async def disarm_before_the_first_takeoff(_endpoint: str, vehicle: Vehicle) -> None:
+        real = vehicle.flight.takeoff
+
+        def takeoff(altitude_m: float | None) -> Any:
+            if not takeoffs:
+                vehicle.flight.disarm(force=True, reason="auto disarm after landing")
+            takeoffs.append(vehicle.armed)
+            return real(altitude_m)
+
+        vehicle.flight.takeoff = takeoff  # type: ignore[method-assign]
+
+    f = asyncio.run(fly(DEFAULT, 0, tmp_path / "run", while_flying=disarm_before_the_first_takeoff))
+    assert f.result.status == "completed" and f.result.steps_done == 13, f.result
+    assert takeoffs == [False, True]
+    warnings = [r.getMessage() for r in caplog.records if r.name == "radarnav.daemon"]
+    assert any("takeoff attempt 1" in w and "disarmed" in w and "arming again" in w for w in warnings), (
+        warnings
+    )
+    assert_live_equals_offline(steps(f.out), offline(DEFAULT, 0)[1])

@@ -56,6 +56,14 @@ class HeartbeatWatcher:
             assert time.monotonic() < deadline, f"pymavlink saw {self.modes[-3:]}, expected {expected}"
             await asyncio.sleep(0.02)
 
+    async def wait_armed(self, expected: bool, timeout_s: float = 5.0) -> None:
+        """Wait until the latest decoded HEARTBEAT's armed flag is ``expected`` (it trails the vehicle's
+        state by up to one heartbeat period)."""
+        deadline = time.monotonic() + timeout_s
+        while not (self.armed and self.armed[-1] == expected):
+            assert time.monotonic() < deadline, f"pymavlink saw armed {self.armed[-3:]}, expected {expected}"
+            await asyncio.sleep(0.02)
+
 
 async def _until(pred: Any, timeout_s: float, what: str) -> None:
     deadline = time.monotonic() + timeout_s
@@ -140,7 +148,8 @@ async def _hold_and_land(
     await _until(lambda: _not(tel.in_air), 5, "MAVSDK on ground")
     await vehicle.wait_until(lambda v: not v.armed, 10)
     await _until(lambda: _not(tel.armed), 5, "MAVSDK disarmed")
-    assert vehicle.position_ned[2] == 0.0 and not watcher.armed[-1]
+    await watcher.wait_armed(False)
+    assert vehicle.position_ned[2] == 0.0
 
 
 async def _not(fn: Any) -> bool:
