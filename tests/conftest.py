@@ -12,7 +12,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from tests.schedule import Unit, descendants_cpu_s, load_timings, plan
+from tests.schedule import WORKERS, Unit, descendants_cpu_s, load_timings, plan
 
 
 def _group(item: pytest.Item) -> str | None:
@@ -31,7 +31,8 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         unit = units.setdefault(_group(item) or item.nodeid, Unit(_group(item) or item.nodeid, 0.0, 0.0))
         unit.wall_s += wall
         unit.cpu_s += cpu
-    rank = {u.key: i for i, u in enumerate(plan(list(units.values())))}
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "0")) or WORKERS  # set by xdist in a worker
+    rank = {u.key: i for i, u in enumerate(plan(list(units.values()), workers))}
     items.sort(key=lambda item: rank[_group(item) or item.nodeid])  # stable: a group keeps its order
 
 

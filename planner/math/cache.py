@@ -36,13 +36,15 @@ class LruCache(Generic[K, V]):
 
     def put(self, key: K, value: V) -> None:
         with self._lock:
+            if key not in self._data:  # make room first: never above the bound, not even between two lines
+                while len(self._data) >= self.max_entries:
+                    self._data.popitem(last=False)
             self._data[key] = value
             self._data.move_to_end(key)
-            while len(self._data) > self.max_entries:
-                self._data.popitem(last=False)
 
     def __len__(self) -> int:
-        return len(self._data)
+        with self._lock:  # a reader on another thread never sees a put half done
+            return len(self._data)
 
     def clear(self) -> None:
         with self._lock:
