@@ -16,6 +16,7 @@ from typing import Any
 
 import aiohttp
 import pytest
+import zenoh
 
 from planner.protocol.zenoh_config import free_tcp_port, open_router, planner_state_key
 from radarnav.cli import main
@@ -55,6 +56,13 @@ GARBAGE: list[tuple[bytes, str, str]] = [
     (_with(GOOD, belief__data="AAAA"), "bad", "belief.data"),
     (state_payload(3, vehicle_id="uav2"), "bad", "vehicle_id"),  # another vehicle's state on uav1's key
 ]
+
+
+def put_blocking(pub: zenoh.Session, key: str, payload: bytes) -> None:
+    """A put that waits for room instead of being dropped (Zenoh's default for a put is DROP: on a busy
+    machine a burst of 13 puts, one of 100 kB, lost one in a suite run), so every message of a test
+    that counts them arrives."""
+    pub.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK)
 
 
 def subscribed(mon: MonitorThread, pub: Any) -> None:
@@ -151,7 +159,7 @@ async def _ws_session(url: str, steps_to_push: list[bytes], pub: Any, key: str) 
         first = json.loads((await ws.receive(timeout=5)).data)
         got.append(first)
         for p in steps_to_push:
-            pub.put(key, p)
+            put_blocking(pub, key, p)
             got.append(json.loads((await ws.receive(timeout=5)).data))
     return got
 
@@ -165,7 +173,7 @@ def test_websocket_sends_a_snapshot_with_history_then_each_state_and_each_refusa
     ):
         subscribed(mon, pub)
         for k in range(3):
-            pub.put(key, state_payload(k, vehicle_id="uav7"))
+            put_blocking(pub, key, state_payload(k, vehicle_id="uav7"))
 
         def accepted() -> int:
             v = mon.api_state()["vehicles"].get("uav7")
