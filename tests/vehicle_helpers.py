@@ -37,7 +37,9 @@ def run_flight(f: Flight, seconds: float, t: float, sp: OffboardSetpoint | None,
 
 def signed_config(remote_port: int, key: bytes) -> VehicleConfig:
     """A noise-free vehicle at speedup 3 on a free loopback port that signs and requires MAVLink 2
-    signing with ``key``, sending to ``remote_port``."""
+    signing with ``key``, sending to ``remote_port``. COM_DISARM_PRFLT is off: the signing tests keep
+    it armed on the ground for seconds (10 s sim is 3.3 s wall here), and a disarm of its own would
+    fail them, or, worse, pass one that waits for a signed disarm to be obeyed."""
     return VehicleConfig(
         position_noise=0.0,
         remote_port=remote_port,
@@ -45,6 +47,7 @@ def signed_config(remote_port: int, key: bytes) -> VehicleConfig:
         listen_port=0,
         speedup=3.0,
         signing_key=key,
+        disarm_preflight_s=-1.0,
     )
 
 
