@@ -150,8 +150,8 @@ class FlightConfig(BaseModel):
         1.5,
         ge=0,
         le=30.0,
-        description="... and at least this long (vehicle clock) after the setpoint changed: a 1 m hop on "
-        "PX4 reaches 0.35 m of its target in about 1.6 s",
+        description="... and at least this long (vehicle clock) after the new setpoint was first sent: "
+        "a 1 m hop on PX4 reaches 0.35 m of its target in about 1.6 s",
     )
     stop_action: Literal["hold", "land", "rtl"] = Field(
         "hold", description="what SIGINT/SIGTERM does to an airborne vehicle the daemon commands"

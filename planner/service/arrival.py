@@ -2,8 +2,10 @@
 
 A step is complete when the vehicle's reported position is within ``settle_tolerance_m`` of the
 lattice point (3-D distance in local NED) **and** at least ``min_hop_s`` of vehicle time
-(``time_boot_ms``) has passed since the setpoint changed. The vehicle clock, not the companion's,
-because a hop takes as long as the vehicle flies it (a simulator's speedup, a stalled companion).
+(``time_boot_ms``) has passed since the new setpoint was first sent (``SetpointStreamer.wait_sent``:
+up to a stream period after it was set, which at a simulator speedup of 40 is 2 s of vehicle time).
+The vehicle clock, not the companion's, because a hop takes as long as the vehicle flies it (a
+simulator's speedup, a stalled companion).
 No speed threshold: PX4's velocity estimate while hovering at stock noise is 0.35 m/s on average.
 
 The first hop of a flight (and of a resume) has no setpoint change to count from: a vehicle

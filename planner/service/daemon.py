@@ -9,9 +9,9 @@ checkpoint.
 Arrival is judged so that PX4's position noise cannot stall it (``arrival``, with the first hop's
 allowance): the reported position within
 ``flight.settle_tolerance_m`` of the lattice point, at least ``flight.min_hop_s`` of vehicle time
-(``time_boot_ms``) after the setpoint changed. No speed threshold: PX4's velocity estimate while
-hovering at stock noise is 0.35 m/s on average. Safety does not depend on it: the guard decides on
-lattice moves and the scan is used at the pose it was taken at.
+(``time_boot_ms``) after the new setpoint was first sent. No speed threshold: PX4's velocity
+estimate while hovering at stock noise is 0.35 m/s on average. Safety does not depend on it: the
+guard decides on lattice moves and the scan is used at the pose it was taken at.
 
 Stop signals: SIGINT/SIGTERM cancel whatever the daemon is waiting for (connecting, arming, taking
 off, entering OFFBOARD, flying, scanning); an airborne vehicle the daemon commands gets
@@ -340,6 +340,7 @@ class MissionDaemon:
                 ) from exc
             self.agent.apply(decision)
             self.streamer.set(setpoint)
+            await self.streamer.wait_sent()  # the hop counts from the vehicle's first sight of the point
             hop_s = await self._wait_settled(setpoint, self.link.state.time_boot_ms)
             self.phase = "scanning"
             msg = await self._scan_for(self.agent.step)

@@ -26,11 +26,25 @@ class SetpointStreamer:
         self.sent = 0
         self.send_times: list[float] = []  # monotonic send times, for the stream-rate benchmark and tests
         self._task: asyncio.Task[None] | None = None
+        self._sent_current = asyncio.Event()  # set once the current setpoint has gone out
 
     def set(self, setpoint: SafeSetpoint) -> None:
         if not isinstance(setpoint, SafeSetpoint):  # only the guard makes these
             raise TypeError("SetpointStreamer.set needs a SafeSetpoint from planner.safety.guard_setpoint")
+        if setpoint != self.setpoint:
+            self._sent_current.clear()
         self.setpoint = setpoint
+
+    async def wait_sent(self, timeout_s: float = 1.0) -> bool:
+        """Until the current setpoint has been sent at least once (at most ``timeout_s``; False if it
+        was not, e.g. the stream is stopped). A hop is timed from here, not from ``set``: the next
+        send is up to a period later, which at a simulator's speedup of 40 is 2 s of vehicle time,
+        more than the whole ``min_hop_s``."""
+        try:
+            await asyncio.wait_for(self._sent_current.wait(), timeout_s)
+        except TimeoutError:
+            return False
+        return True
 
     def ned(self) -> tuple[float, float, float] | None:
         return None if self.setpoint is None else self.setpoint.ned(self.origin_ned_m)
@@ -57,6 +71,7 @@ class SetpointStreamer:
             ned = self.ned()
             if ned is not None:
                 self.link.send_position_target(*ned, self.yaw_rad)
+                self._sent_current.set()
                 self.sent += 1
                 self.send_times.append(time.monotonic())
                 if len(self.send_times) > 100_000:

@@ -212,3 +212,32 @@ def test_the_streamer_defaults_to_20_hz_and_bounds_its_send_times() -> None:
     assert s.sent >= 3, s.sent
     # more than 100 000 send times -> the oldest 50 000 dropped: kept at 100 000, cut at 100 001
     assert seen.get(1) == 100_000 and seen.get(2) == 50_001, seen
+
+
+def test_wait_sent_returns_once_the_new_point_has_gone_out_and_not_before() -> None:
+    """The daemon times a hop from the first transmission of its point (``wait_sent``), not from
+    ``set``: the next send is up to a period later, at a speedup of 40 more vehicle time than the
+    whole minimum hop, and the arrival rule could then be met before the vehicle had the point."""
+    rec = _Recorder()
+    a, b, c = SafeSetpoint(1.0, 2.0, 1.5), SafeSetpoint(2.0, 2.0, 1.5), SafeSetpoint(3.0, 2.0, 1.5)
+
+    async def run() -> None:
+        s = SetpointStreamer(rec, (0.0, 0.0), rate_hz=10.0)  # type: ignore[arg-type]
+        assert not await s.wait_sent(0.05)  # nothing set yet
+        s.start()
+        s.set(a)
+        assert await s.wait_sent(1.0) and rec.sent[-1] == a.ned((0.0, 0.0)) + (0.0,)
+        await asyncio.sleep(0.02)  # just after a send: the next one is about 80 ms away
+        s.set(b)
+        n, t0 = len(rec.sent), time.monotonic()
+        assert await s.wait_sent(1.0)
+        assert len(rec.sent) == n + 1 and rec.sent[-1] == b.ned((0.0, 0.0)) + (0.0,)
+        assert time.monotonic() - t0 >= 0.04  # it waited for the stream's tick
+        s.set(b)  # the same point again: it is out already
+        t1 = time.monotonic()
+        assert await s.wait_sent(1.0) and time.monotonic() - t1 < 0.02 and len(rec.sent) == n + 1
+        await s.stop()
+        s.set(c)
+        assert not await s.wait_sent(0.25)  # a stopped stream never sends it
+
+    asyncio.run(run())
