@@ -38,12 +38,12 @@ class SimHandle:
 def wait_radar_alive(endpoint: str, timeout_s: float, log_path: Path) -> None:
     """Wait until a client of the sim's router ``endpoint`` sees the radar's liveliness token
     (``radarnav/<id>/alive``): the pair is wired when a client can route to the plugin."""
-    from planner.protocol.zenoh_config import KEY_PREFIX, client_config, open_session
+    from planner.protocol.zenoh_config import alive_key, client_config, open_session
 
     deadline = time.monotonic() + max(timeout_s, 1.0)
     with open_session(client_config(endpoint)) as session:
         while time.monotonic() < deadline:
-            replies = session.liveliness().get(f"{KEY_PREFIX}/*/alive", timeout=1.0)
+            replies = session.liveliness().get(alive_key("*"), timeout=1.0)
             if any(r.ok is not None for r in replies):
                 return
             time.sleep(0.05)

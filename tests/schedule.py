@@ -16,6 +16,7 @@ result: no test depends on another's side effects.
 from __future__ import annotations
 
 import json
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -85,18 +86,9 @@ def record_rows(paths: list[Path]) -> dict[str, tuple[float, float]]:
     return out
 
 
-if __name__ == "__main__":
-    tests = record_rows([Path(p) for p in sys.argv[1:]])
-    rows = ",\n".join(f"  {json.dumps(k)}: [{w}, {c}]" for k, (w, c) in sorted(tests.items()))
-    TIMINGS_PATH.write_text('{"tests": {\n' + rows + "\n}}\n")
-    print(f"{len(tests)} long tests -> {TIMINGS_PATH}")
-
-
 def descendants_cpu_s(pid: int) -> float:
     """CPU seconds (user + system) of the live descendants of ``pid`` (Linux ``/proc``; 0 elsewhere):
     a process pool or a daemon a test keeps running is not in ``RUSAGE_CHILDREN`` until reaped."""
-    import os
-
     tick = os.sysconf("SC_CLK_TCK")
     parent: dict[int, int] = {}
     cpu: dict[int, float] = {}
@@ -109,9 +101,19 @@ def descendants_cpu_s(pid: int) -> float:
             continue
         parent[int(entry.name)] = int(fields[1])
         cpu[int(entry.name)] = (int(fields[11]) + int(fields[12])) / tick
-    total, todo = 0.0, [p for p, pp in parent.items() if pp == pid]
+    children: dict[int, list[int]] = {}
+    for p, pp in parent.items():
+        children.setdefault(pp, []).append(p)
+    total, todo = 0.0, list(children.get(pid, []))
     while todo:
         p = todo.pop()
         total += cpu.get(p, 0.0)
-        todo += [c for c, pp in parent.items() if pp == p]
+        todo += children.get(p, [])
     return total
+
+
+if __name__ == "__main__":
+    tests = record_rows([Path(p) for p in sys.argv[1:]])
+    rows = ",\n".join(f"  {json.dumps(k)}: [{w}, {c}]" for k, (w, c) in sorted(tests.items()))
+    TIMINGS_PATH.write_text('{"tests": {\n' + rows + "\n}}\n")
+    print(f"{len(tests)} long tests -> {TIMINGS_PATH}")

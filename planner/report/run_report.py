@@ -120,10 +120,7 @@ def initial_state(mission: Mission, records: Sequence[Record]) -> dict[str, Any]
                 "label": "k = 0: initial scan at the start"}  # fmt: skip
     from planner.mission_policy import reward_model
 
-    prior = OccupancyGrid(
-        mission.grid, mission.radar, clamp=mission.belief.clamp, paper_form=mission.belief.paper_form,
-            explain_away=mission.belief.explain_away,
-    )
+    prior = OccupancyGrid(mission.grid, mission.radar)  # before any scan the update's options do not matter
     model = reward_model(mission)
     planned = float(model.detection_reward([model.position(*mission.start_m)], prior.map_hat())[0])
     return {"entropy_nats": prior.entropy(), "planned_pd": planned, "true_pd": None,

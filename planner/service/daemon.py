@@ -235,9 +235,7 @@ class MissionDaemon:
             if await self.link.takeoff(self.mission.altitude_m, timeout_s=self.flight.step_timeout_s):
                 break
             failure = self.link.last_failure or "altitude not reached"
-            if (
-                self.link.state.armed or attempt == TAKEOFF_TRIES
-            ):  # only a vehicle that disarmed itself is tried again
+            if self.link.state.armed or attempt == TAKEOFF_TRIES:  # only a self-disarmed one is retried
                 raise MissionAborted(f"takeoff failed: {failure}")
             log.warning("takeoff attempt %d: %s; arming again", attempt, failure)
         self.offboard.reboots = self.link.state.reboots

@@ -152,19 +152,19 @@ class VehicleCommands:
             return s.position_ned_m is not None and -s.position_ned_m[2] >= altitude_m - TAKEOFF_REACHED_M
 
         # a landed vehicle may still disarm itself (PX4's COM_DISARM_LAND) just after accepting
-        if not await self.wait_for(lambda s: reached(s) or not s.armed, timeout_s) or not reached(self.state):
-            if not self.state.armed:
-                self.last_failure = f"takeoff to {target_amsl:.2f} m AMSL accepted, then the vehicle disarmed"
-                log.warning("%s", self.last_failure)
-                return False
+        await self.wait_for(lambda s: reached(s) or not s.armed, timeout_s)
+        if reached(self.state):
+            return True
+        if not self.state.armed:
+            self.last_failure = f"takeoff to {target_amsl:.2f} m AMSL accepted, then the vehicle disarmed"
+        else:
             z = self.state.position_ned_m[2] if self.state.position_ned_m else math.nan
             self.last_failure = (
                 f"takeoff to {target_amsl:.2f} m AMSL accepted but height {-z:.2f} m after {timeout_s:g} s "
                 f"(wanted {altitude_m:.2f} m)"
             )
-            log.warning("%s", self.last_failure)
-            return False
-        return True
+        log.warning("%s", self.last_failure)
+        return False
 
     def send_position_target(self, north_m: float, east_m: float, down_m: float, yaw_rad: float) -> None:
         """SET_POSITION_TARGET_LOCAL_NED, frame LOCAL_NED, position + yaw (type_mask 0x9F8)."""

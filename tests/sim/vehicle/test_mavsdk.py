@@ -51,18 +51,20 @@ class HeartbeatWatcher:
 
     async def wait_mode(self, expected: str, timeout_s: float = 10.0) -> None:
         """Wait until the latest decoded HEARTBEAT mode is ``expected``."""
-        deadline = time.monotonic() + timeout_s
-        while not (self.modes and self.modes[-1] == expected):
-            assert time.monotonic() < deadline, f"pymavlink saw {self.modes[-3:]}, expected {expected}"
-            await asyncio.sleep(0.02)
+        await _until_last(self.modes, expected, timeout_s, "mode")
 
     async def wait_armed(self, expected: bool, timeout_s: float = 5.0) -> None:
         """Wait until the latest decoded HEARTBEAT's armed flag is ``expected`` (it trails the vehicle's
         state by up to one heartbeat period)."""
-        deadline = time.monotonic() + timeout_s
-        while not (self.armed and self.armed[-1] == expected):
-            assert time.monotonic() < deadline, f"pymavlink saw armed {self.armed[-3:]}, expected {expected}"
-            await asyncio.sleep(0.02)
+        await _until_last(self.armed, expected, timeout_s, "armed")
+
+
+async def _until_last(seen: list[Any], expected: Any, timeout_s: float, what: str) -> None:
+    """Wait until the last value pymavlink decoded into ``seen`` is ``expected``."""
+    deadline = time.monotonic() + timeout_s
+    while not (seen and seen[-1] == expected):
+        assert time.monotonic() < deadline, f"pymavlink saw {what} {seen[-3:]}, expected {expected}"
+        await asyncio.sleep(0.02)
 
 
 async def _until(pred: Any, timeout_s: float, what: str) -> None:
