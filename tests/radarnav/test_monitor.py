@@ -59,20 +59,29 @@ GARBAGE: list[tuple[bytes, str, str]] = [
 
 
 def put_blocking(pub: zenoh.Session, key: str, payload: bytes) -> None:
-    """A put that waits for room instead of being dropped (Zenoh's default for a put is DROP: on a busy
-    machine a burst of 13 puts, one of 100 kB, lost one in a suite run), so every message of a test
-    that counts them arrives."""
+    """A put that waits for room instead of being dropped (Zenoh drops a put by default when its
+    queue is full), so every message of a test that counts them is delivered."""
     pub.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK)
+
+
+PROBE = "probe"  # the vehicle id of ``subscribed``'s states
+
+
+def counted_besides_the_probe(snap: dict[str, Any]) -> dict[str, int]:
+    """accepted / bad / unsupported over every vehicle but ``PROBE``: a probe put before the first one
+    arrived can still arrive later (on a busy machine one took longer than its 0.2 s wait)."""
+    vehicles = [v["counters"] for vid, v in snap["vehicles"].items() if vid != PROBE]
+    return {k: sum(int(c[k]) for c in vehicles) for k in ("accepted", "bad", "unsupported")}
 
 
 def subscribed(mon: MonitorThread, pub: Any) -> None:
     """Put a state of vehicle ``probe`` until the monitor shows it: from then on its subscription is on
     the router (a put before that is dropped by Zenoh, not delayed), so no test message is lost."""
     for _ in range(100):
-        pub.put(planner_state_key("probe"), state_payload(0, vehicle_id="probe"))
+        pub.put(planner_state_key(PROBE), state_payload(0, vehicle_id=PROBE))
         deadline = time.monotonic() + 0.2
         while time.monotonic() < deadline:
-            if "probe" in mon.api_state()["vehicles"]:
+            if PROBE in mon.api_state()["vehicles"]:
                 return
             time.sleep(0.02)
     raise AssertionError("the monitor never received a state (its subscription did not reach the router)")
@@ -86,17 +95,21 @@ def test_bad_payloads_on_the_real_key_are_counted_and_never_stop_the_server() ->
         MonitorThread(monitor_args(zenoh_connect=[ep])) as mon,
     ):
         subscribed(mon, pub)  # the monitor's subscription has reached the router
-        base = mon.api_state()["totals"]
-        pub.put(key, state_payload(0))
+        base = counted_besides_the_probe(mon.api_state())
+        put_blocking(pub, key, state_payload(0))
         for payload, _kind, _word in GARBAGE:
-            pub.put(key, payload)
-        pub.put(key, state_payload(1))
+            put_blocking(pub, key, payload)
+        put_blocking(pub, key, state_payload(1))
 
         def seen() -> int:
-            t = mon.api_state()["totals"]
-            return int(sum(t[k] - base[k] for k in ("accepted", "bad", "unsupported")))
+            t = counted_besides_the_probe(mon.api_state())
+            return sum(t[k] - base[k] for k in t)
 
-        wait_until(lambda: seen() == len(GARBAGE) + 2, 20.0, "every message counted")
+        try:
+            wait_until(lambda: seen() == len(GARBAGE) + 2, 20.0, "every message counted")
+        except AssertionError as exc:  # say which way it is off: a message lost, or one too many
+            got = f"{seen()} of {len(GARBAGE) + 2}; {mon.api_state()['vehicles']}"
+            raise AssertionError(f"{exc}: {got}") from exc
         snap = mon.api_state()
         uav1 = snap["vehicles"]["uav1"]
         assert uav1["state"]["step"] == 1 and uav1["state"]["vehicle_id"] == "uav1"
@@ -104,8 +117,10 @@ def test_bad_payloads_on_the_real_key_are_counted_and_never_stop_the_server() ->
         assert c["accepted"] == 2
         assert c["bad"] == sum(k == "bad" for _, k, _ in GARBAGE)
         assert c["unsupported"] == sum(k == "unsupported" for _, k, _ in GARBAGE)
-        totals = {k: snap["totals"][k] - base[k] for k in ("accepted", "bad", "unsupported")}
-        assert totals == {"accepted": 2, "bad": c["bad"], "unsupported": c["unsupported"]}
+        others = {k: v - base[k] for k, v in counted_besides_the_probe(snap).items()}
+        assert others == {"accepted": 2, "bad": c["bad"], "unsupported": c["unsupported"]}  # all on uav1
+        probe = snap["vehicles"][PROBE]["counters"]
+        assert snap["totals"] == {k: others[k] + base[k] + probe[k] for k in others}  # and totals add up
         with urllib.request.urlopen(mon.url, timeout=5) as r:  # the page is still served
             assert b"radarnav monitor" in r.read()
 
