@@ -13,7 +13,10 @@ before it, nor in which process or order:
   ``ON_DEMAND_STREAM_OFFSET``, index n (``on_demand_rngs(seed, n)``);
 * the epsilon draw of step k (eq. (eps), E.3): ``step_rng(seed, STREAM_EPSILON, k)``, one uniform u
   and, if u < eps(k), one uniform admissible move ``ok[rng.integers(len(ok))]`` (the agent);
-* the random baseline of step k: ``step_rng(seed, STREAM_POLICY, k)`` (the policy's ``rng``).
+* the random baseline of step k: ``step_rng(seed, STREAM_POLICY, k)`` (the policy's ``rng``);
+* the world's target of a world that draws it per episode (``target_draw``):
+  ``step_rng(seed, STREAM_WORLD_TARGET, 0)`` (``world_target_rng(seed)``), one integer index into its
+  cells; drawn by the simulator only (the world is ground truth, the planner never reads it).
 
 Why live == offline: the agent is deterministic given its measurements, the radar plugin and the
 offline simulator take the measurements of step k from the same two generators
@@ -32,6 +35,7 @@ STREAM_RADAR = 1
 STREAM_DETECTOR = 2
 STREAM_EPSILON = 3
 STREAM_POLICY = 4
+STREAM_WORLD_TARGET = 5
 #: Streams of step -1 (the scan at the start point): ``STREAM + INITIAL_STREAM_OFFSET``, index 0.
 INITIAL_STREAM_OFFSET = 1000
 #: Streams of unscheduled scans: ``STREAM + ON_DEMAND_STREAM_OFFSET``, index n for the n-th one.
@@ -68,3 +72,8 @@ def on_demand_rngs(seed: int, n: int) -> MeasurementRngs:
         step_rng(seed, STREAM_RADAR + ON_DEMAND_STREAM_OFFSET, n),
         step_rng(seed, STREAM_DETECTOR + ON_DEMAND_STREAM_OFFSET, n),
     )
+
+
+def world_target_rng(seed: int) -> np.random.Generator:
+    """The generator of the world's target drawn for episode ``seed`` (``sim.world.World.for_seed``)."""
+    return step_rng(seed, STREAM_WORLD_TARGET, 0)

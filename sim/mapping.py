@@ -43,7 +43,7 @@ def map_along(
     explain_away: bool = False,
 ) -> OccupancyGrid:
     """Scan at every position in turn (step k uses the radar stream of (seed, k)) and return the belief."""
-    sensors = WorldSensors(world, radar)
+    sensors = WorldSensors(world.for_seed(seed), radar)
     belief = OccupancyGrid(world.grid, radar, paper_form=paper_form, explain_away=explain_away)
     for k, (x, y) in enumerate(positions_m):
         belief.update(sensors.scan(Pose(x, y), step_rng(seed, STREAM_RADAR, k)))

@@ -167,6 +167,7 @@ def run_episode(
 ) -> EpisodeResult:
     """Fly ``mission`` in ``world`` with ``seed`` (and optionally another policy)."""
     check_world(mission, world, mission.name)
+    world = world.for_seed(seed)
     cfg = policy_config(mission, policy_override)
     scoring = mission.policy  # the scenario's gamma and reward: the metric of every policy
     if cfg != mission.policy:

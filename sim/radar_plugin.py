@@ -89,7 +89,7 @@ class RadarPlugin:
         self.outbox = outbox
         self.scan_key = scan_key
         self.vehicle_id = outbox.vehicle_id
-        self.world = world
+        self.world = world = world.for_seed(seed)
         self.radar = radar
         self.seed = int(seed)
         self.frame = frame or MissionFrame()

@@ -46,6 +46,8 @@ class WorldSensors:
     """The true world as seen by the radar, the proximity sensor and the target detector."""
 
     def __init__(self, world: World, radar: RadarConfig) -> None:
+        if world.target_draw is not None:
+            raise ValueError(f"world {world.name!r} draws its target per episode: pass world.for_seed(seed)")
         self.world = world
         self.radar = radar
         self.grid: Grid = world.grid

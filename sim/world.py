@@ -14,6 +14,7 @@ from planner.math.grid import Grid
 from planner.math.lattice import ACTION_NAMES, admissible_mask
 from planner.mission import Mission
 from planner.mission import MissionArea as Area
+from planner.random_streams import world_target_rng
 from planner.validation import ConfigError, load_model
 
 
@@ -41,8 +42,28 @@ class Point(BaseModel):
     y_m: float
 
 
+class TargetDraw(BaseModel):
+    """A target drawn per episode: uniform over the free cells whose centres lie in the closed ranges
+    ``x_m`` x ``y_m``, from the episode seed's world stream (``planner.random_streams.world_target_rng``).
+    A world with it stands for the distribution of worlds a region prior describes
+    (docs/policy-evaluation.md, the warehouse with its target drawn)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+    x_m: tuple[float, float]
+    y_m: tuple[float, float]
+
+    @field_validator("x_m", "y_m")
+    @classmethod
+    def _ordered(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if v[1] < v[0]:
+            raise ValueError(f"range must be [low, high], got {list(v)}")
+        return v
+
+
 class World(BaseModel):
-    """Area, objects, and the (cooperative) target with its link budget."""
+    """Area, objects, and the (cooperative) target with its link budget. The target is a point, drawn
+    per episode (``target_draw``, resolved by ``for_seed``), or absent."""
 
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
@@ -50,6 +71,7 @@ class World(BaseModel):
     area: Area = Area()
     objects: list[Box] = []
     target: Point | None = None
+    target_draw: TargetDraw | None = None
     link_budget: LinkBudget = LinkBudget()
 
     @model_validator(mode="after")
@@ -61,7 +83,29 @@ class World(BaseModel):
                     f"objects[{i}] ({o.name or 'unnamed'}) x_m={list(o.x_m)} y_m={list(o.y_m)} "
                     "is not inside the area"
                 )
+        if self.target is not None and self.target_draw is not None:
+            raise ValueError("target and target_draw: give one (a point, or a region to draw it from)")
+        if self.target_draw is not None and not len(self.target_draw_cells()):
+            d = self.target_draw
+            raise ValueError(f"target_draw x_m={list(d.x_m)} y_m={list(d.y_m)} holds no free cell")
         return self
+
+    def target_draw_cells(self) -> np.ndarray:
+        """The cell centres ``(n, 2)`` m a target is drawn from, ``[ix, iy]`` order (none without a draw)."""
+        d = self.target_draw
+        if d is None:
+            return np.zeros((0, 2))
+        cx, cy = self.grid.centres_m()
+        keep = _in_ranges(cx, cy, d.x_m, d.y_m) & ~self._occupancy
+        return np.stack([cx[keep], cy[keep]], axis=1)
+
+    def for_seed(self, seed: int) -> World:
+        """The world of episode ``seed``: itself, or with ``target_draw`` resolved to one drawn point."""
+        if self.target_draw is None:
+            return self
+        cells = self.target_draw_cells()
+        x, y = cells[int(world_target_rng(seed).integers(len(cells)))]
+        return self.model_copy(update={"target": Point(x_m=float(x), y_m=float(y)), "target_draw": None})
 
     @property
     def grid(self) -> Grid:
@@ -76,14 +120,8 @@ class World(BaseModel):
         g = self.grid
         cx, cy = g.centres_m()
         occ = np.zeros(g.shape, dtype=bool)
-        eps = 1e-9
         for o in self.objects:
-            occ |= (
-                (cx >= o.x_m[0] - eps)
-                & (cx <= o.x_m[1] + eps)
-                & (cy >= o.y_m[0] - eps)
-                & (cy <= o.y_m[1] + eps)
-            )
+            occ |= _in_ranges(cx, cy, o.x_m, o.y_m)
         return occ
 
     def is_blocked(self, x_m: float, y_m: float) -> bool:
@@ -96,6 +134,14 @@ class World(BaseModel):
         ix = min(max(int(round((x_m - g.x_min_m) / g.cell_m)), 0), g.nx - 1)
         iy = min(max(int(round((y_m - g.y_min_m) / g.cell_m)), 0), g.ny - 1)
         return ix, iy
+
+
+def _in_ranges(
+    cx: np.ndarray, cy: np.ndarray, x_m: tuple[float, float], y_m: tuple[float, float]
+) -> np.ndarray:
+    """The cells whose centres lie in the closed ranges (1e-9 m tolerance)."""
+    eps = 1e-9
+    return (cx >= x_m[0] - eps) & (cx <= x_m[1] + eps) & (cy >= y_m[0] - eps) & (cy <= y_m[1] + eps)
 
 
 def load_world(path: Path | str) -> World:

@@ -16,7 +16,7 @@ def cmd_map(args: argparse.Namespace) -> int:
     from sim.mapping import MapMetrics, map_along
     from sim.world import load_world
 
-    world = load_world(args.world)
+    world = load_world(args.world).for_seed(args.seed)
     traj = load_trajectory(args.trajectory)
     radar = RadarConfig(array=args.array, beams=args.beams)
     positions = traj.positions_m()

@@ -18,7 +18,15 @@ from sim.world import load_world
 from tests.paths import REPO_ROOT
 
 SCENARIOS = sorted((REPO_ROOT / "missions" / "scenarios").glob("*.yaml"))
-NEW_WORLDS = ("corridor", "two-rooms", "cluttered-room", "occluded-target", "empty-office", "warehouse")
+NEW_WORLDS = (
+    "corridor",
+    "two-rooms",
+    "cluttered-room",
+    "occluded-target",
+    "empty-office",
+    "warehouse",
+    "warehouse-drawn-target",
+)
 
 
 def test_there_are_the_issues_held_out_worlds() -> None:
@@ -26,7 +34,7 @@ def test_there_are_the_issues_held_out_worlds() -> None:
     assert set(NEW_WORLDS) <= set(names("world"))
     sizes = {w: load_world(w).grid for w in NEW_WORLDS}
     big = [w for w, g in sizes.items() if g.x_max_m - g.x_min_m > 20 and g.y_max_m - g.y_min_m > 20]
-    assert big == ["warehouse"]
+    assert big == ["warehouse", "warehouse-drawn-target"]
     assert load_world("empty-office").target is None  # the target-absent world
     assert all(load_world(w).objects for w in NEW_WORLDS)
     assert (bundled_dir("world") / "corridor.yaml").is_file()
@@ -46,7 +54,7 @@ def test_scenario_loads_and_one_short_episode_runs(path: Path) -> None:
         m = res.metrics
         assert m["steps"] == 3 and m["collisions"] == 0, (policy, m)
         assert math.isfinite(m["discounted_reward"]) and m["final_entropy_nats"] > 0.0
-        assert m["target_present"] == (world.target is not None)
+        assert m["target_present"] == (world.for_seed(0).target is not None)
 
 
 def test_target_absent_detection_term_is_the_probability_of_the_correct_decision() -> None:
@@ -103,6 +111,10 @@ def test_scenario_priors_cover_the_true_target() -> None:
         prior = mission.target_prior
         assert prior is not None, path.stem
         priors[path.stem] = prior.prior
+        if world.target_draw is not None:  # drawn per seed from the prior's own region
+            d = world.target_draw
+            assert prior.prior == "region" and (prior.x_m, prior.y_m) == (d.x_m, d.y_m), path.stem
+            continue
         if world.target is None:
             assert prior.prior == "uniform" and prior.presence == 0.5, path.stem
             continue
