@@ -30,6 +30,7 @@ demo: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check planner sim radarnav tests
+	$(BIN)/ruff format --check planner sim radarnav tests
 	$(BIN)/mypy
 
 # The suite on TEST_WORKERS processes (pytest-xdist); tests that share an expensive module fixture

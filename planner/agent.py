@@ -135,7 +135,10 @@ class Agent:
         self.actions = action_set(self.hover)
         self.lattice = Lattice(*mission.start_m)
         self.belief = OccupancyGrid(
-            mission.grid, mission.radar, clamp=mission.belief.clamp, paper_form=mission.belief.paper_form,
+            mission.grid,
+            mission.radar,
+            clamp=mission.belief.clamp,
+            paper_form=mission.belief.paper_form,
             explain_away=mission.belief.explain_away,
         )
         self.step = 0

@@ -64,5 +64,6 @@ def run() -> dict[str, Any]:
         }
     return out
 
+
 if __name__ == "__main__":
     print(json.dumps(run(), indent=2))

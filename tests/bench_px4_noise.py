@@ -86,8 +86,7 @@ def run() -> dict[str, object]:
     return {
         "speedup": 1.0,
         "timing": timing,
-        "step_time_ratio_noisy_over_exact": stock["step_s_median"]
-        / timing["noise_0"]["step_s_median"],  # type: ignore[index]
+        "step_time_ratio_noisy_over_exact": stock["step_s_median"] / timing["noise_0"]["step_s_median"],  # type: ignore[index]
         "map_error_observed": {
             "seeds": list(SEEDS),
             "speedup": FAST,

@@ -42,6 +42,6 @@ def export_map(
     atomic_files.write_text(
         yml,
         f"image: {pgm.name}\nmode: trinary\nresolution: {grid.cell_m}\norigin: [{east0}, {north0}, 0.0]\n"
-        f"negate: 0\noccupied_thresh: {OCCUPIED_THRESH}\nfree_thresh: {FREE_THRESH}\n"
+        f"negate: 0\noccupied_thresh: {OCCUPIED_THRESH}\nfree_thresh: {FREE_THRESH}\n",
     )
     return pgm, yml

@@ -119,4 +119,3 @@ def test_a_real_full_file_system_never_gets_a_torn_line_or_a_0_byte_file(tmp_pat
             write_text(summary, json.dumps({"big": "z" * 100_000}))
         assert summary.read_text() == '{"good": true}\n'
         assert not [p for p in fs.iterdir() if p.name.endswith(".tmp")]
-

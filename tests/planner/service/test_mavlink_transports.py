@@ -38,8 +38,12 @@ EXACT = {"position_noise": 0.0} if "position_noise" in VehicleConfig.model_field
 
 def vehicle_config(**fields: Any) -> VehicleConfig:
     return VehicleConfig(
-        remote_port=free_udp_port(), listen_host="127.0.0.1", listen_port=0, speedup=SPEEDUP,
-        **EXACT, **fields,
+        remote_port=free_udp_port(),
+        listen_host="127.0.0.1",
+        listen_port=0,
+        speedup=SPEEDUP,
+        **EXACT,
+        **fields,
     )
 
 
