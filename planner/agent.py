@@ -134,12 +134,9 @@ class Agent:
         self.hover = mission.policy.hover
         self.actions = action_set(self.hover)
         self.lattice = Lattice(*mission.start_m)
+        b = mission.belief
         self.belief = OccupancyGrid(
-            mission.grid,
-            mission.radar,
-            clamp=mission.belief.clamp,
-            paper_form=mission.belief.paper_form,
-            explain_away=mission.belief.explain_away,
+            mission.grid, mission.radar, clamp=b.clamp, paper_form=b.paper_form, explain_away=b.explain_away
         )
         self.step = 0
         self.records: list[StepRecord] = []
