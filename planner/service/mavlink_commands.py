@@ -81,7 +81,8 @@ class VehicleCommands:
                 )
             )
             try:
-                return await asyncio.wait_for(fut, timeout_s)
+                async with asyncio.timeout(timeout_s):  # not wait_for: it can lose a cancel (3.11)
+                    return await fut
             except TimeoutError:
                 continue
             finally:

@@ -319,8 +319,9 @@ class MavlinkLink(VehicleCommands):
             if remaining <= 0:
                 return False
             self._changed.clear()
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(self._changed.wait(), min(remaining, 0.25))
+            with contextlib.suppress(TimeoutError):  # asyncio.timeout: a cancel is never lost (not wait_for)
+                async with asyncio.timeout(min(remaining, 0.25)):
+                    await self._changed.wait()
         return True
 
     # --- diagnostics -----------------------------------------------------------------------

@@ -185,10 +185,10 @@ class Transport:
     async def _connect_tcp(self) -> None:
         ep = self.endpoint
         loop = asyncio.get_running_loop()
-        await asyncio.wait_for(
-            loop.create_connection(lambda: _TcpStream(self, f"tcp:{ep.host}:{ep.port}"), ep.host, ep.port),
-            TCP_CONNECT_TIMEOUT_S,
-        )
+        async with asyncio.timeout(TCP_CONNECT_TIMEOUT_S):  # not wait_for: it can lose a cancel (3.11)
+            await loop.create_connection(
+                lambda: _TcpStream(self, f"tcp:{ep.host}:{ep.port}"), ep.host, ep.port
+            )
 
     def _open_serial(self) -> None:
         ep = self.endpoint
@@ -212,7 +212,8 @@ class Transport:
         if self._server is not None:
             self._server.close()
             with contextlib.suppress(Exception):
-                await asyncio.wait_for(self._server.wait_closed(), 2.0)
+                async with asyncio.timeout(2.0):
+                    await self._server.wait_closed()
 
     # --- peers and frames out --------------------------------------------------------------
     def set_peer(self, source: Any) -> None:

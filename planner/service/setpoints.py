@@ -41,7 +41,8 @@ class SetpointStreamer:
         send is up to a period later, which at a simulator's speedup of 40 is 2 s of vehicle time,
         more than the whole ``min_hop_s``."""
         try:
-            await asyncio.wait_for(self._sent_current.wait(), timeout_s)
+            async with asyncio.timeout(timeout_s):  # not wait_for: it can lose a cancel (3.11)
+                await self._sent_current.wait()
         except TimeoutError:
             return False
         return True

@@ -24,7 +24,8 @@ class SettleWaiters:
             return self.last
         fut: asyncio.Future[SettledPose] = asyncio.get_running_loop().create_future()
         self._waiters.append((threshold, fut))
-        return await asyncio.wait_for(fut, timeout_wall_s)
+        async with asyncio.timeout(timeout_wall_s):  # not wait_for: it can lose a cancel (Python 3.11)
+            return await fut
 
     def on_settled(self, pose: SettledPose) -> None:
         """A settle event: resolve the waiters it answers."""

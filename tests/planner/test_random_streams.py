@@ -17,9 +17,11 @@ from planner.random_streams import (
     STREAM_EPSILON,
     STREAM_POLICY,
     STREAM_RADAR,
+    STREAM_WORLD_TARGET,
     measurement_rngs,
     on_demand_rngs,
     step_rng,
+    world_target_rng,
 )
 from sim.offline import load_sim_mission, run_episode
 from sim.radar_outbox import ZenohOutbox
@@ -38,6 +40,7 @@ def draws(rng: np.random.Generator) -> list[float]:
 def test_stream_ids_are_fixed() -> None:
     """Every seed reproduces the numbers of earlier releases: the ids never change."""
     assert (STREAM_RADAR, STREAM_DETECTOR, STREAM_EPSILON, STREAM_POLICY) == (1, 2, 3, 4)
+    assert STREAM_WORLD_TARGET == 5 and draws(world_target_rng(9)) == draws(step_rng(9, 5, 0))
     assert (INITIAL_STREAM_OFFSET, ON_DEMAND_STREAM_OFFSET) == (1000, 2000)
     assert draws(step_rng(7, 1, 3)) == draws(np.random.default_rng([7, 1, 3]))
 
@@ -95,3 +98,23 @@ def test_plugin_measures_what_the_offline_simulator_measures() -> None:
             assert out.entropy_nats == rec["entropy_nats"]
     assert np.array_equal(agent.belief.logodds, res.belief.logodds)
     assert [r["step"] for r in res.records] == list(range(-1, mission.steps))
+
+
+def test_plugin_of_a_world_that_draws_its_target_measures_the_episodes_target() -> None:
+    """A world with ``target_draw``: the plugin of seed S detects the target drawn for S, as the offline
+    episode of S does (the detector statistic of every step is the episode's)."""
+    mission, world = load_sim_mission(MISSIONS / "scenarios" / "warehouse-drawn-target.yaml")
+    mission = mission.model_copy(update={"steps": 12})
+    seed = 3  # the target drawn for seed 3 is (0, 16): in view of the west aisle the look-ahead flies
+    res = run_episode(mission, world, seed)
+    assert res.target_m == (0.0, 16.0) and max(r["true_pd"] for r in res.records) > 0.5
+    frame = MissionFrame(altitude_m=mission.altitude_m)
+    with zenoh_router() as endpoint, zenoh_client(endpoint) as session:
+        plugin = RadarPlugin(
+            ZenohOutbox(session, "uav1"), world=world, radar=mission.radar, seed=seed, frame=frame
+        )
+        assert plugin.world.target == world.for_seed(seed).target
+        for rec in res.records:
+            x, y = rec["position_m"]
+            msg = plugin.make_scan(rec["step"], VehiclePose(1.0 + rec["step"], frame.grid_to_ned(x, y)))
+            assert msg.detector.statistic == rec["detector_statistic"], rec["step"]
