@@ -18,12 +18,11 @@ from planner.random_streams import world_target_rng
 from planner.validation import ConfigError, load_model
 
 
-class Box(BaseModel):
-    """Rectangular object: every cell whose centre lies in the inclusive ranges is occupied."""
+class Ranges(BaseModel):
+    """The cells whose centres lie in the closed ranges ``x_m`` x ``y_m`` (grid frame, m)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
-    name: str = ""
     x_m: tuple[float, float]
     y_m: tuple[float, float]
 
@@ -33,6 +32,12 @@ class Box(BaseModel):
         if v[1] < v[0]:
             raise ValueError(f"range must be [low, high], got {list(v)}")
         return v
+
+
+class Box(Ranges):
+    """Rectangular object: every cell whose centre lies in the inclusive ranges is occupied."""
+
+    name: str = ""
 
 
 class Point(BaseModel):
@@ -42,23 +47,11 @@ class Point(BaseModel):
     y_m: float
 
 
-class TargetDraw(BaseModel):
+class TargetDraw(Ranges):
     """A target drawn per episode: uniform over the free cells whose centres lie in the closed ranges
     ``x_m`` x ``y_m``, from the episode seed's world stream (``planner.random_streams.world_target_rng``).
     A world with it stands for the distribution of worlds a region prior describes
     (docs/policy-evaluation.md, the warehouse with its target drawn)."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
-
-    x_m: tuple[float, float]
-    y_m: tuple[float, float]
-
-    @field_validator("x_m", "y_m")
-    @classmethod
-    def _ordered(cls, v: tuple[float, float]) -> tuple[float, float]:
-        if v[1] < v[0]:
-            raise ValueError(f"range must be [low, high], got {list(v)}")
-        return v
 
 
 class World(BaseModel):
