@@ -6,7 +6,7 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from planner.catalog import resolve
 from planner.math.detector import LinkBudget
@@ -23,8 +23,8 @@ class Ranges(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
-    x_m: tuple[float, float]
-    y_m: tuple[float, float]
+    x_m: tuple[float, float] = Field(description="[low, high] m, grid x (NED north), inclusive")
+    y_m: tuple[float, float] = Field(description="[low, high] m, grid y (NED east), inclusive")
 
     @field_validator("x_m", "y_m")
     @classmethod
@@ -37,14 +37,16 @@ class Ranges(BaseModel):
 class Box(Ranges):
     """Rectangular object: every cell whose centre lies in the inclusive ranges is occupied."""
 
-    name: str = ""
+    name: str = Field("", description="a label for messages and figures")
 
 
 class Point(BaseModel):
+    """The target's location (grid frame)."""
+
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
-    x_m: float
-    y_m: float
+    x_m: float = Field(description="grid x (NED north), m")
+    y_m: float = Field(description="grid y (NED east), m")
 
 
 class TargetDraw(Ranges):
@@ -60,12 +62,12 @@ class World(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
-    name: str = "world"
-    area: Area = Area()
-    objects: list[Box] = []
-    target: Point | None = None
-    target_draw: TargetDraw | None = None
-    link_budget: LinkBudget = LinkBudget()
+    name: str = Field("world", description="the world's name in messages, reports and figures")
+    area: Area = Field(Area(), description="the mapped area; must equal the mission's `area`")
+    objects: list[Box] = Field([], description="occupied boxes (below: `objects[]`)")
+    target: Point | None = Field(None, description="the target's location; null: no target")
+    target_draw: TargetDraw | None = Field(None, description="or: a target drawn per episode (below)")
+    link_budget: LinkBudget = Field(LinkBudget(), description="the beacon's link budget")
 
     @model_validator(mode="after")
     def _inside(self) -> World:

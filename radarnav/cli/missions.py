@@ -1,5 +1,5 @@
 """``radarnav missions``: what is shipped (bundled missions, worlds, trajectories, by name), the
-reference of every mission field generated from the pydantic models (``--reference``: the text of
+reference of every mission and world field generated from the pydantic models (``--reference``: the text of
 docs/mission-reference.md, checked by tests/radarnav/test_cli_missions.py), or the JSON schema.
 """
 
@@ -79,14 +79,21 @@ def _default_text(info: FieldInfo) -> str:
     return f"`{d}`" if isinstance(d, str) and d else json.dumps(d)
 
 
-def _rows(model: type[BaseModel], prefix: str, sections: list[tuple[str, type[BaseModel]]]) -> list[str]:
+def _rows(
+    model: type[BaseModel],
+    prefix: str,
+    sections: list[tuple[str, type[BaseModel]]],
+    documented: dict[type[BaseModel], str],
+) -> list[str]:
     rows = []
     for name, info in model.model_fields.items():
         key = f"{prefix}{name}"
         ann = info.annotation
         if isinstance(ann, type) and issubclass(ann, BaseModel):
-            sections.append((key, ann))
-            rows.append(f"| `{key}` | mapping | (section) | | {_doc(ann)} (below) |")
+            where = f"(the section `{documented[ann]}` above)" if ann in documented else "(below)"
+            if ann not in documented:
+                sections.append((key, ann))
+            rows.append(f"| `{key}` | mapping | (section) | | {_doc(ann)} {where} |")
             continue
         desc = " ".join((info.description or "").split()).replace("|", "\\|").replace("``", "`")
         rows.append(
@@ -95,22 +102,49 @@ def _rows(model: type[BaseModel], prefix: str, sections: list[tuple[str, type[Ba
     return rows
 
 
-def mission_reference() -> str:
-    """docs/mission-reference.md: one table per section of a mission, in the models' field order."""
-    from planner.mission import Mission
+#: The world part's heading (``mission_reference``).
+WORLD_INTRO = """# World file reference
 
-    out = [REFERENCE_INTRO]
-    queue: list[tuple[str, type[BaseModel]]] = [("", Mission)]
+A world is the ground truth a simulation flies in (`radarnav simulate`, `evaluate`, `replay`, `sim`,
+`radar`, `map`), generated from `sim/world.py`; the planner never reads it. Its `area` and
+`link_budget` are the mission's `area` and `detector.link` sections above.
+"""
+
+
+def _tables(
+    queue: list[tuple[str, type[BaseModel]]], top: str, documented: dict[type[BaseModel], str]
+) -> list[str]:
+    """One table per section, breadth first; a section of a model in ``documented`` is not repeated."""
+    out = []
     while queue:
         key, model = queue.pop(0)
         nested: list[tuple[str, type[BaseModel]]] = []
-        rows = _rows(model, f"{key}." if key else "", nested)
-        out.append(f"## `{key}`\n" if key else "## top level\n")
+        rows = _rows(model, f"{key}." if key else "", nested, documented)
+        out.append(f"## `{key}`\n" if key else f"## {top}\n")
         out.append(f"{_doc(model)}\n")
         out.append("| key | type | default | bounds | meaning |\n|---|---|---|---|---|")
         out.extend(rows)
         out.append("")
+        documented[model] = key
         queue.extend(nested)
+    return out
+
+
+def mission_reference() -> str:
+    """docs/mission-reference.md: one table per section of a mission, in the models' field order, then
+    the world file's."""
+    from planner.mission import Mission
+    from sim.world import Box, Point, TargetDraw, World
+
+    documented: dict[type[BaseModel], str] = {}
+    out = [REFERENCE_INTRO, *_tables([("", Mission)], "top level", documented), WORLD_INTRO]
+    world: list[tuple[str, type[BaseModel]]] = [
+        ("", World),
+        ("objects[]", Box),
+        ("target", Point),
+        ("target_draw", TargetDraw),
+    ]
+    out += _tables(world, "top level of a world", documented)
     return "\n".join(out).rstrip() + "\n"
 
 
@@ -142,11 +176,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         "missions",
         help="list the bundled missions, worlds and trajectories (usable by name)",
         description="List what is shipped with radarnav: missions, worlds and trajectories, each usable "
-        "by its name wherever a file is expected; or print the mission field reference or JSON schema.",
+        "by its name wherever a file is expected; or print the mission and world file reference or the "
+        "JSON schema.",
     )
     g = p.add_mutually_exclusive_group()
     g.add_argument(
-        "--reference", action="store_true", help="print the mission field reference (Markdown) and exit"
+        "--reference",
+        action="store_true",
+        help="print the mission and world file reference (Markdown) and exit",
     )
     g.add_argument("--schema", action="store_true", help="print the mission JSON schema and exit")
     p.set_defaults(func=cmd_missions)

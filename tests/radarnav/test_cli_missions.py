@@ -56,6 +56,20 @@ def test_the_reference_names_every_field_of_every_section() -> None:
     assert "| `name` | str | *required* |" in text
 
 
+def test_the_reference_names_every_field_of_a_world_file() -> None:
+    """The world part: its top level, every object's, the target's and the target draw's fields; its
+    area and link budget point at the mission's sections instead of repeating them."""
+    from sim.world import Box, Point, TargetDraw, World
+
+    text = mission_reference()
+    world = text[text.index("# World file reference") :]
+    for prefix, model in (("", World), ("objects[].", Box), ("target.", Point), ("target_draw.", TargetDraw)):
+        for name in model.model_fields:
+            assert f"| `{prefix}{name}` |" in world, prefix + name
+    assert "(the section `area` above)" in world and "(the section `detector.link` above)" in world
+    assert "## `area`" not in world and "## `link_budget`" not in world
+
+
 def test_the_bundled_names_resolve_to_the_repository_files() -> None:
     root = REPO_ROOT / "missions"
     assert catalog.missions_root() == root  # a checkout reads missions/ itself
