@@ -1,7 +1,7 @@
 # Held-out world (issue 10): the warehouse (warehouse.yaml) with its target drawn per episode, uniform
 # over the free cells of the back half (target_draw: the region of the scenario's prior), from the
 # episode seed's world stream (docs/model.md E.4). It stands for the distribution of warehouses the
-# planner's prior describes; warehouse.yaml is one sample of it, target (20, 20).
+# planner's location prior describes (its free cells); warehouse.yaml is one sample of it, target (20, 20).
 name: warehouse-drawn-target
 area: {x_min_m: 0.0, x_max_m: 22.0, y_min_m: 0.0, y_max_m: 22.0, cell_m: 1.0}
 objects:
