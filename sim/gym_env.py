@@ -90,7 +90,7 @@ class MissionEnv(gym.Env[Observation, np.int64]):
                 raise ConfigError(f"steps = {steps!r}: must be an integer >= 1")
             mission = mission.model_copy(update={"steps": steps})
         self.mission: Mission = mission
-        self._world_of_seed = world.for_seed  # a world that draws its target: a new one per episode seed
+        self._world_file = world  # a world that draws its target gives each episode seed its own
         self.world: World = world.for_seed(0)
         self.sensors = world_sensors(self.world, mission.radar)
         self.hover = mission.policy.hover
@@ -158,7 +158,7 @@ class MissionEnv(gym.Env[Observation, np.int64]):
         """Start the mission with episode seed ``seed`` (E.4), else one drawn from ``np_random``."""
         super().reset(seed=seed)
         self.seed_value = int(seed) if seed is not None else int(self.np_random.integers(0, 2**32))
-        self.world = self._world_of_seed(self.seed_value)
+        self.world = self._world_file.for_seed(self.seed_value)
         self.sensors = world_sensors(self.world, self.mission.radar)
         self.agent = Agent(self.mission, self.seed_value)
         self.records = []

@@ -91,7 +91,7 @@ class World(BaseModel):
         if d is None:
             return np.zeros((0, 2))
         cx, cy = self.grid.centres_m()
-        keep = _in_ranges(cx, cy, d.x_m, d.y_m) & ~self._occupancy
+        keep = self.grid.cells_in(d.x_m, d.y_m) & ~self._occupancy
         return np.stack([cx[keep], cy[keep]], axis=1)
 
     def for_seed(self, seed: int) -> World:
@@ -113,10 +113,9 @@ class World(BaseModel):
     @cached_property
     def _occupancy(self) -> np.ndarray:
         g = self.grid
-        cx, cy = g.centres_m()
         occ = np.zeros(g.shape, dtype=bool)
         for o in self.objects:
-            occ |= _in_ranges(cx, cy, o.x_m, o.y_m)
+            occ |= g.cells_in(o.x_m, o.y_m)
         return occ
 
     def is_blocked(self, x_m: float, y_m: float) -> bool:
@@ -129,14 +128,6 @@ class World(BaseModel):
         ix = min(max(int(round((x_m - g.x_min_m) / g.cell_m)), 0), g.nx - 1)
         iy = min(max(int(round((y_m - g.y_min_m) / g.cell_m)), 0), g.ny - 1)
         return ix, iy
-
-
-def _in_ranges(
-    cx: np.ndarray, cy: np.ndarray, x_m: tuple[float, float], y_m: tuple[float, float]
-) -> np.ndarray:
-    """The cells whose centres lie in the closed ranges (1e-9 m tolerance)."""
-    eps = 1e-9
-    return (cx >= x_m[0] - eps) & (cx <= x_m[1] + eps) & (cy >= y_m[0] - eps) & (cy <= y_m[1] + eps)
 
 
 def load_world(path: Path | str) -> World:

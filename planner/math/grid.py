@@ -59,6 +59,13 @@ class Grid:
         """Cell-centre coordinates as two ``(nx, ny)`` arrays."""
         return np.meshgrid(self.xs_m, self.ys_m, indexing="ij")
 
+    def cells_in(self, x_m: tuple[float, float], y_m: tuple[float, float], tol_m: float = 1e-9) -> np.ndarray:
+        """``(nx, ny)`` bool: the cells whose centres lie in the closed ranges ``x_m`` x ``y_m``."""
+        cx, cy = self.centres_m()
+        return (
+            (cx >= x_m[0] - tol_m) & (cx <= x_m[1] + tol_m) & (cy >= y_m[0] - tol_m) & (cy <= y_m[1] + tol_m)
+        )
+
     def contains(self, x_m: float, y_m: float, tol_m: float = 1e-9) -> bool:
         """Whether a point lies inside the geofence (the rectangle of cell centres)."""
         return bool(

@@ -105,14 +105,7 @@ class TargetPrior(BaseModel):
         )
         if self.prior == "region":
             assert self.x_m is not None and self.y_m is not None
-            tol = 1e-9
-            sel = (
-                (pts[:, 0] >= self.x_m[0] - tol)
-                & (pts[:, 0] <= self.x_m[1] + tol)
-                & (pts[:, 1] >= self.y_m[0] - tol)
-                & (pts[:, 1] <= self.y_m[1] + tol)
-            )
-            pts = pts[sel]
+            pts = pts[grid.cells_in(self.x_m, self.y_m).ravel()]
         return pts, np.full(len(pts), 1.0 / max(len(pts), 1))
 
     def belief(self, grid: Grid) -> TargetBelief:

@@ -85,3 +85,18 @@ def test_agent_keeps_its_position_as_lattice_indices() -> None:
     assert all(isinstance(v, int) for v in agent.cell)
     assert agent.position_m == agent.lattice.point(*agent.cell) == d.position_m
     assert agent.checkpoint()["offset"] == list(agent.cell)
+
+
+def test_cells_in_closed_ranges_includes_both_ends_and_nothing_else() -> None:
+    """``Grid.cells_in``, the one rule for objects, a region prior and a world's target draw: the cells
+    whose centres lie in the closed ranges, ends included (to 1e-9 m)."""
+    g = Grid(0.0, 10.0, 0.0, 10.0, 0.5)
+    sel = g.cells_in((1.0, 2.0), (3.0, 3.0 - 1e-12))
+    cx, cy = g.centres_m()
+    assert sorted(zip(cx[sel].tolist(), cy[sel].tolist(), strict=True)) == [
+        (1.0, 3.0),
+        (1.5, 3.0),
+        (2.0, 3.0),
+    ]
+    assert not g.cells_in((1.1, 1.4), (0.0, 10.0)).any()  # between two centres: no cell
+    assert g.cells_in((-5.0, 50.0), (-5.0, 50.0)).all()
