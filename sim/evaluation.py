@@ -244,11 +244,13 @@ def run_jobs_ray(
     return [r for r in results if r is not None]
 
 
-#: Metrics whose per-episode values lie in [0, 1]: their 95 % interval is the BCa bootstrap,
-#: which stays inside [0, 1]; the others get the Student-t interval (``sim.intervals``).
+#: Metrics whose per-episode values are bounded, in [0, 1] or (the MAP location error, a distance
+#: that is mostly 0 with a few far misses) >= 0: their 95 % interval is the BCa bootstrap, whose ends
+#: are means of resampled values and so stay inside the bounds; the others get the Student-t interval
+#: (``sim.intervals``), which can leave them.
 BOUNDED_METRICS = frozenset(
     {"error_rate_observed", "error_rate_all", "final_pd", "mean_pd", "detection_rate", "final_p_present",
-     "final_p_error"}
+     "final_p_error", "map_location_error_m"}
 )  # fmt: skip
 
 
@@ -312,8 +314,9 @@ def markdown(table: Sequence[dict[str, Any]], title: str = "Monte-Carlo evaluati
         lines.append("")
     lines.append(
         "mean ± std [95 % interval of the mean: Student-t; for P_D, P(present), P_e, error rates and the "
-        "decision rate, which lie in [0, 1], the BCa bootstrap; for the rates of a per-episode outcome "
-        "(a decision correct or not), Wilson's score interval]. Discounted joint reward: "
+        "decision rate, which lie in [0, 1], and the MAP location error, which is >= 0, the BCa "
+        "bootstrap; for the rates of a per-episode outcome (a decision correct or not), Wilson's score "
+        "interval]. Discounted joint reward: "
         "sum_k gamma^k (w_map r_map(H_k) + w_d D_k), k = 0..T_M-1, with the mission's gamma and reward "
         "for every policy, the realised posterior entropy H_k and D_k = P_D(true LOS at p_k), or in a "
         "target-absent world 1 - P_FA (the probability of the correct decision). Map error rate: MAP map "

@@ -3,12 +3,13 @@
 Two kinds, chosen by what the quantity can be:
 - unbounded (discounted joint reward, entropy, path length, ...): the Student-t interval of the mean,
   mean ± t_{0.975, n-1} s / sqrt(n);
-- bounded to [0, 1] (P_D, map error rates, the detector decision rate: per-episode values in [0, 1],
-  not counts of Bernoulli trials, so Wilson's score interval does not apply): the bias-corrected and
+- bounded (P_D, map error rates, the detector decision rate: per-episode values in [0, 1], not counts
+  of Bernoulli trials, so Wilson's score interval does not apply; the MAP location error, >= 0, mostly
+  0 with a few far misses): the bias-corrected and
   accelerated (BCa) bootstrap of the mean (``scipy.stats.bootstrap``, ``BOOTSTRAP_RESAMPLES``
   resamples, generator seeded with ``BOOTSTRAP_SEED``, so the same values give the same interval;
   the plain percentile bootstrap where BCa is undefined). Both ends are quantiles of bootstrap means
-  of values in [0, 1], so the interval never leaves the range, where a t interval would.
+  of the values, so the interval never leaves their range, where a t interval would.
 
 With fewer than two values, or values that are all equal, the interval is the mean itself.
 

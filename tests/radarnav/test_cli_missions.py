@@ -95,8 +95,8 @@ def test_the_bundled_names_resolve_to_the_repository_files() -> None:
             "world",
             "nowhere",
             "world = 'nowhere': not a file and not one of ['cluttered-room', 'corridor', 'empty-office', "
-            "'occluded-target', 'paper-room', 'paper-room-t2', 'two-rooms', 'warehouse', "
-            "'warehouse-drawn-target']",
+            "'hall', 'hall-drawn-target', 'occluded-target', 'office-floor', 'paper-room', 'paper-room-t2', "
+            "'two-rooms', 'warehouse', 'warehouse-drawn-target']",
         ),
         ("trajectory", "T9", "trajectory = 'T9': not a file and not one of ['T1', 'T2', 'T3']"),
     ],

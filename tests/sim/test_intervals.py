@@ -61,19 +61,26 @@ def _rows(values: dict[str, list[float]]) -> list[dict[str, Any]]:
     return [{"mission": "m", "policy": "p", **base, **{k: v[i] for k, v in values.items()}} for i in range(n)]
 
 
-def test_aggregate_uses_the_bootstrap_for_quantities_in_0_1_and_t_otherwise() -> None:
+def test_aggregate_uses_the_bootstrap_for_bounded_quantities_and_t_otherwise() -> None:
     bounded = {"final_pd", "mean_pd", "detection_rate", "error_rate_observed", "error_rate_all",
-               "final_p_present", "final_p_error"}  # fmt: skip
+               "final_p_present", "final_p_error", "map_location_error_m"}  # fmt: skip
     assert bounded == BOUNDED_METRICS
     pd = [0.0] * 9 + [0.8]
+    miss_m = [0.0] * 9 + [12.0]  # the MAP location right in 9 episodes, 12 m off in one
     reward = [10.0, 12.0, 9.5, 11.0, 10.5, 13.0, 8.0, 10.0, 11.5, 12.5]
-    (entry,) = aggregate(_rows({"mean_pd": pd, "final_pd": pd, "discounted_reward": reward}))
+    (entry,) = aggregate(
+        _rows({"mean_pd": pd, "final_pd": pd, "map_location_error_m": miss_m, "discounted_reward": reward})
+    )
     for key in BOUNDED_METRICS:
         assert entry[key]["ci95_method"] == "bootstrap"
     for key in ("mean_pd", "final_pd"):
         s = entry[key]
         assert 0.0 <= s["ci95_low"] < s["mean"] < s["ci95_high"] <= 1.0
         assert stats.t.interval(0.95, 9, loc=np.mean(pd), scale=stats.sem(pd))[0] < 0.0  # t would leave
+    s = entry["map_location_error_m"]
+    assert s["mean"] == pytest.approx(1.2)
+    assert 0.0 <= s["ci95_low"] < s["mean"] < s["ci95_high"] <= 12.0
+    assert stats.t.interval(0.95, 9, loc=1.2, scale=stats.sem(miss_m))[0] < 0.0  # a negative distance
     r = entry["discounted_reward"]
     assert r["ci95_method"] == "t"
     assert (r["ci95_low"], r["ci95_high"]) == pytest.approx(

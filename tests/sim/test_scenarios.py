@@ -26,6 +26,9 @@ NEW_WORLDS = (
     "empty-office",
     "warehouse",
     "warehouse-drawn-target",
+    "office-floor",
+    "hall",
+    "hall-drawn-target",
 )
 
 
@@ -34,7 +37,7 @@ def test_there_are_the_issues_held_out_worlds() -> None:
     assert set(NEW_WORLDS) <= set(names("world"))
     sizes = {w: load_world(w).grid for w in NEW_WORLDS}
     big = [w for w, g in sizes.items() if g.x_max_m - g.x_min_m > 20 and g.y_max_m - g.y_min_m > 20]
-    assert big == ["warehouse", "warehouse-drawn-target"]
+    assert big == ["warehouse", "warehouse-drawn-target", "office-floor", "hall", "hall-drawn-target"]
     assert load_world("empty-office").target is None  # the target-absent world
     assert all(load_world(w).objects for w in NEW_WORLDS)
     assert (bundled_dir("world") / "corridor.yaml").is_file()
