@@ -60,6 +60,8 @@ METRICS: tuple[tuple[str, str, str], ...] = (
     ("final_p_error", "final error probability P_e", ".3f"),
     ("presence_correct", "presence decision correct (P > 0.5)", ".3f"),
     ("map_location_error_m", "MAP target location error [m]", ".2f"),
+    ("located", "P(present) > 0.99 reached", ".3f"),
+    ("steps_to_locate", "scans until P(present) > 0.99 (the episodes reaching it)", ".1f"),
     ("mean_decision_time_ms", "decision time [ms]", ".2f"),
 )
 #: Aggregated keys the table derives from an episode key by a unit change: key -> (source key, factor).
@@ -67,7 +69,7 @@ DERIVED: dict[str, tuple[str, float]] = {"mean_decision_time_ms": ("mean_decisio
 #: Aggregated beside ``METRICS``, not shown in results.md (results.json keeps the unit of the key).
 EXTRA_KEYS = ("mean_decision_time_s",)
 #: Per-episode outcomes that are 0 or 1 (a Bernoulli per episode): Wilson's interval of the rate.
-BERNOULLI_METRICS = frozenset({"final_detection_correct", "presence_correct"})
+BERNOULLI_METRICS = frozenset({"final_detection_correct", "presence_correct", "located"})
 
 
 @dataclass(frozen=True)
@@ -315,7 +317,8 @@ def markdown(table: Sequence[dict[str, Any]], title: str = "Monte-Carlo evaluati
     lines.append(
         "mean ± std [95 % interval of the mean: Student-t; for P_D, P(present), P_e, error rates and the "
         "decision rate, which lie in [0, 1], and the MAP location error, which is >= 0, the BCa "
-        "bootstrap; for the rates of a per-episode outcome (a decision correct or not), Wilson's score "
+        "bootstrap; for the rates of a per-episode outcome (a decision correct or not, P(present) > 0.99 "
+        "reached), Wilson's score "
         "interval]. Discounted joint reward: "
         "sum_k gamma^k (w_map r_map(H_k) + w_d D_k), k = 0..T_M-1, with the mission's gamma and reward "
         "for every policy, the realised posterior entropy H_k and D_k = P_D(true LOS at p_k), or in a "

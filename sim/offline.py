@@ -264,6 +264,28 @@ def belief_metrics(steps: list[dict[str, Any]], target_m: tuple[float, float] | 
     }
 
 
+#: The planner has located the target once its posterior P(target present) exceeds this (C.8).
+LOCATED_P_PRESENT = 0.99
+
+
+def locate_metrics(steps: list[dict[str, Any]], presence_prior: float | None) -> dict[str, Any]:
+    """Time to locate: ``steps_to_locate``, the number of scans until the planner's P(present) first
+    exceeds ``LOCATED_P_PRESENT`` (None if it never does), and ``located``, whether it did. Nothing
+    when there is nothing to find out: no target hypothesis, or a prior that already says present (a
+    known target, P1 = 1). In a target-absent world ``located`` is a false claim of presence."""
+    if presence_prior is None or presence_prior > LOCATED_P_PRESENT:
+        return {}
+    first = next(
+        (
+            i
+            for i, r in enumerate(steps)
+            if r.get("p_present") is not None and r["p_present"] > LOCATED_P_PRESENT
+        ),
+        None,
+    )
+    return {"located": first is not None, "steps_to_locate": None if first is None else first + 1}
+
+
 def episode_metrics(
     result: EpisodeResult, agent: Agent, scoring: PolicyConfig | None = None
 ) -> dict[str, Any]:
@@ -282,6 +304,7 @@ def episode_metrics(
     disc = sum(scoring.gamma**k * v for k, v in enumerate(joint))
     times = [r["decision_time_s"] for r in steps]
     last_detected = bool(steps[-1]["detected"]) if steps else False
+    prior = agent.mission.target_prior
     return {
         "steps": len(steps),
         "final_position_m": list(pts[-1]),
@@ -304,4 +327,5 @@ def episode_metrics(
         "target_present": present,
         "final_detection_correct": bool(last_detected == present),
         **belief_metrics(steps, result.target_m),
+        **locate_metrics(steps, None if prior is None else prior.presence),
     }

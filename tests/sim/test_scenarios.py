@@ -129,3 +129,35 @@ def test_scenario_priors_cover_the_true_target() -> None:
             assert prior.x_m[0] <= tx <= prior.x_m[1] and prior.y_m[0] <= ty <= prior.y_m[1], path.stem
     assert list(priors.values()).count("uniform") >= 2 and "region" in priors.values()
     assert "point" in priors.values()
+
+
+def test_time_to_locate_is_the_first_scan_past_the_presence_threshold() -> None:
+    """``steps_to_locate``: the scans until the planner's P(present) first exceeds 0.99; ``located``:
+    whether it did. The two-room world's target is found after some scans, the target-absent office
+    never claims one, and a known target (P1 = 1) has nothing to locate, so neither key is there."""
+    from sim.evaluation import aggregate
+    from sim.offline import LOCATED_P_PRESENT
+
+    scenarios = REPO_ROOT / "missions" / "scenarios"
+    mission, world = load_sim_mission(scenarios / "two-rooms.yaml")
+    res = run_episode(mission, world, 0, "greedy")
+    p = [r["p_present"] for r in res.steps]
+    k = res.metrics["steps_to_locate"]
+    assert res.metrics["located"] is True and k > 1
+    assert p[k - 1] > LOCATED_P_PRESENT >= max(p[: k - 1])
+
+    mission, world = load_sim_mission(scenarios / "empty-office.yaml")
+    res = run_episode(mission, world, 0, "greedy")
+    assert res.metrics["located"] is False and res.metrics["steps_to_locate"] is None
+    assert max(r["p_present"] for r in res.steps) <= LOCATED_P_PRESENT
+
+    mission, world = load_sim_mission(REPO_ROOT / "missions" / "paper-4x4-t1.yaml")
+    short = mission.model_copy(update={"steps": 2})
+    assert not {"located", "steps_to_locate"} & set(run_episode(short, world, 0, "greedy").metrics)
+
+    rows = [
+        {"mission": "m", "policy": "p", "located": k is not None, "steps_to_locate": k} for k in (4, 8, None)
+    ]
+    (entry,) = aggregate(rows)
+    assert entry["steps_to_locate"]["mean"] == 6.0 and entry["steps_to_locate"]["n"] == 2  # None left out
+    assert entry["located"]["mean"] == pytest.approx(2 / 3) and entry["located"]["ci95_method"] == "wilson"
