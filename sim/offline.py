@@ -275,14 +275,7 @@ def locate_metrics(steps: list[dict[str, Any]], presence_prior: float | None) ->
     known target, P1 = 1). In a target-absent world ``located`` is a false claim of presence."""
     if presence_prior is None or presence_prior > LOCATED_P_PRESENT:
         return {}
-    first = next(
-        (
-            i
-            for i, r in enumerate(steps)
-            if r.get("p_present") is not None and r["p_present"] > LOCATED_P_PRESENT
-        ),
-        None,
-    )
+    first = next((i for i, r in enumerate(steps) if (r.get("p_present") or 0.0) > LOCATED_P_PRESENT), None)
     return {"located": first is not None, "steps_to_locate": None if first is None else first + 1}
 
 

@@ -170,3 +170,14 @@ def test_aggregate_leaves_out_a_metric_no_episode_has() -> None:
     assert "map_location_error_m" not in entry and "final_p_present" not in entry
     md = markdown([entry])
     assert "MAP target location error" not in md and "discounted joint reward" in md
+
+
+def test_aggregate_averages_a_metric_over_the_episodes_that_have_it() -> None:
+    """The time to locate is the mean over the episodes that located the target; the rate of those
+    that did counts every episode."""
+    rows = _rows({"located": [1.0, 1.0, 0.0]})
+    for r, k in zip(rows, (4, 8, None), strict=True):
+        r["steps_to_locate"] = k
+    (entry,) = aggregate(rows)
+    assert entry["steps_to_locate"]["mean"] == 6.0 and entry["steps_to_locate"]["n"] == 2
+    assert entry["located"]["mean"] == pytest.approx(2 / 3) and entry["located"]["n"] == 3

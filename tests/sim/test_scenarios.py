@@ -135,7 +135,6 @@ def test_time_to_locate_is_the_first_scan_past_the_presence_threshold() -> None:
     """``steps_to_locate``: the scans until the planner's P(present) first exceeds 0.99; ``located``:
     whether it did. The two-room world's target is found after some scans, the target-absent office
     never claims one, and a known target (P1 = 1) has nothing to locate, so neither key is there."""
-    from sim.evaluation import aggregate
     from sim.offline import LOCATED_P_PRESENT
 
     scenarios = REPO_ROOT / "missions" / "scenarios"
@@ -154,10 +153,3 @@ def test_time_to_locate_is_the_first_scan_past_the_presence_threshold() -> None:
     mission, world = load_sim_mission(REPO_ROOT / "missions" / "paper-4x4-t1.yaml")
     short = mission.model_copy(update={"steps": 2})
     assert not {"located", "steps_to_locate"} & set(run_episode(short, world, 0, "greedy").metrics)
-
-    rows = [
-        {"mission": "m", "policy": "p", "located": k is not None, "steps_to_locate": k} for k in (4, 8, None)
-    ]
-    (entry,) = aggregate(rows)
-    assert entry["steps_to_locate"]["mean"] == 6.0 and entry["steps_to_locate"]["n"] == 2  # None left out
-    assert entry["located"]["mean"] == pytest.approx(2 / 3) and entry["located"]["ci95_method"] == "wilson"
