@@ -127,7 +127,10 @@ def test_with_a_key_only_genuine_replies_are_taken_and_forged_queries_are_refuse
                 for msg in genuine:  # the plugin's own scans: its sequence, its measured energies
                     assert msg.seq < 100 and not np.all(msg.energy_j == R.noise_energy_j), msg
                 assert [m.step for m in genuine] == [0, 1, 2, 3, -1] and genuine[-1].on_demand
-                assert forger.queries >= 5 and link.accepted == 5 + 1  # and the genuine publication
+                # the link returns on the plugin's reply; the forger's queryable may see the last query
+                # a moment later (its own Zenoh thread), so wait for it to count all five
+                await async_wait_until(lambda: forger.queries >= 5, 20, "the forger's five queries")
+                assert link.accepted == 5 + 1  # and the genuine publication
                 assert link.rejected[rj.UNAUTHENTICATED] >= 2  # the forged publications at least
                 assert rj.STALE_SEQ not in link.rejected and rj.SEQ_WINDOW not in link.rejected
                 # the forger asks the plugin itself: refused, nothing drawn, the step counter untouched
