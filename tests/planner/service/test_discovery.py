@@ -5,11 +5,13 @@ altitude, and clean CLI failures for busy MAVLink ports. Real MAVLink over loopb
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import math
 import socket
 import subprocess
 import sys
+from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
 
@@ -78,6 +80,19 @@ def heartbeat(mav_type: int = M.MAV_TYPE_QUADROTOR, autopilot: int = M.MAV_AUTOP
     return M.MAVLink_heartbeat_message(mav_type, autopilot, 0, 0, M.MAV_STATE_STANDBY, 3)
 
 
+@contextlib.asynccontextmanager
+async def link_and_peer(port: int, **link_kw: Any) -> AsyncIterator[tuple[MavlinkLink, Peer]]:
+    """A ``MavlinkLink`` listening on ``port`` and a hand-driven system 1 sending to it; both closed after."""
+    link = MavlinkLink(f"udpin:127.0.0.1:{port}", **link_kw)
+    await link.open()
+    peer = Peer(port, 1)
+    try:
+        yield link, peer
+    finally:
+        peer.close()
+        await link.close()
+
+
 # --- discovery ------------------------------------------------------------------------------------
 
 
@@ -140,10 +155,7 @@ def test_silence_reason_when_nothing_or_no_position_is_heard() -> None:
     port = free_udp_port()
 
     async def main() -> None:
-        link = MavlinkLink(f"udpin:127.0.0.1:{port}")
-        await link.open()
-        peer = Peer(port, 1)
-        try:
+        async with link_and_peer(port) as (link, peer):
             await asyncio.sleep(0.2)
             assert link.silence_reason() == (
                 "no autopilot HEARTBEAT (component 1, autopilot set, a vehicle type) "
@@ -152,9 +164,6 @@ def test_silence_reason_when_nothing_or_no_position_is_heard() -> None:
             peer.send(heartbeat())
             assert await link.wait_for(lambda s: s.heartbeat_age_s() < 1, 3)
             assert "HEARTBEAT from system 1 but no LOCAL_POSITION_NED" in link.silence_reason()
-        finally:
-            peer.close()
-            await link.close()
 
     run(main)
 
@@ -194,10 +203,7 @@ def test_event_from_a_real_udp_peer_is_logged_by_id_level_time_sequence(
     ev = Event(0x00A1B2C3, 123456, 42, 0, 0, (0x6 << 4) | 0x3, bytes([7, 0, 0, 0]) + bytes(36))
 
     async def main() -> None:
-        link = MavlinkLink(f"udpin:127.0.0.1:{port}", target_system=1)
-        await link.open()
-        peer = Peer(port, 1)
-        try:
+        async with link_and_peer(port, target_system=1) as (link, peer):
             frame = pack_event_frame(ev, seq=5, src_system=1, src_component=1)  # hand-built frame
             broken = bytearray(pack_event_frame(Event(99, 1, 43, 0, 0, 3, bytes(40)), 6, 1, 1))
             broken[-2] ^= 0x55
@@ -209,9 +215,6 @@ def test_event_from_a_real_udp_peer_is_logged_by_id_level_time_sequence(
             assert list(link.state.events) == [ev]
             assert link.counters.bad_frames == 1
             assert link.state.statustext == type(link.state.statustext)(maxlen=50)  # nothing else
-        finally:
-            peer.close()
-            await link.close()
 
     run(main)
     lines = [r for r in caplog.records if "vehicle event" in r.getMessage()]
@@ -227,16 +230,10 @@ def test_event_needs_a_signature_when_signing(tmp_path: Path) -> None:
     key = bytes(range(32))
 
     async def main() -> None:
-        link = MavlinkLink(f"udpin:127.0.0.1:{port}", target_system=1, signing_key=key)
-        await link.open()
-        peer = Peer(port, 1)
-        try:
+        async with link_and_peer(port, target_system=1, signing_key=key) as (link, peer):
             peer.send_raw(pack_event_frame(Event(1, 2, 3, 0, 0, 4, bytes(40)), 0, 1, 1))  # unsigned
             assert await link.wait_for(lambda s: link.counters.unsigned_rejected == 1, 5)
             assert not link.state.events
-        finally:
-            peer.close()
-            await link.close()
 
     run(main)
 
@@ -276,10 +273,7 @@ def test_takeoff_param7_is_home_amsl_plus_altitude_and_requests_home_when_unknow
     port = free_udp_port()
 
     async def main() -> None:
-        link = MavlinkLink(f"udpin:127.0.0.1:{port}")
-        await link.open()
-        peer = Peer(port, 1)
-        try:
+        async with link_and_peer(port) as (link, peer):
             peer.send(heartbeat())
             assert await link.wait_for(lambda s: link.target_system == 1, 3)
             task = asyncio.create_task(link.takeoff(1.5, timeout_s=0.5))
@@ -297,9 +291,6 @@ def test_takeoff_param7_is_home_amsl_plus_altitude_and_requests_home_when_unknow
             task.cancel()  # the caller (the daemon) may cancel a take-off at any time
             with pytest.raises(asyncio.CancelledError):
                 await task
-        finally:
-            peer.close()
-            await link.close()
 
     run(main)
 
@@ -308,10 +299,7 @@ def test_takeoff_home_from_global_position_int() -> None:
     port = free_udp_port()
 
     async def main() -> None:
-        link = MavlinkLink(f"udpin:127.0.0.1:{port}", target_system=1)
-        await link.open()
-        peer = Peer(port, 1)
-        try:
+        async with link_and_peer(port, target_system=1) as (link, peer):
             peer.send(heartbeat(), M.MAVLink_global_position_int_message(1000, 0, 0, 500250, 250, 0, 0, 0, 0))
             assert await link.wait_for(lambda s: s.home_amsl_m is not None, 3)
             assert link.state.home_amsl_m == pytest.approx(500.0)
@@ -321,9 +309,6 @@ def test_takeoff_home_from_global_position_int() -> None:
             assert takeoffs[0].param7 == pytest.approx(502.0)
             assert _commands(peer, M.MAV_CMD_REQUEST_MESSAGE) == []  # home was known: not requested
             assert await task is False  # no ACK, no climb in 0.3 s
-        finally:
-            peer.close()
-            await link.close()
 
     run(main)
 
@@ -332,10 +317,7 @@ def test_takeoff_without_home_fails_clearly_and_sends_no_takeoff() -> None:
     port = free_udp_port()
 
     async def main() -> None:
-        link = MavlinkLink(f"udpin:127.0.0.1:{port}", target_system=1)
-        await link.open()
-        peer = Peer(port, 1)
-        try:
+        async with link_and_peer(port, target_system=1) as (link, peer):
             peer.send(heartbeat())
             assert await link.wait_for(lambda s: s.heartbeat_age_s() < 1, 3)
             assert await link.takeoff(1.5, home_timeout_s=1.0) is False
@@ -343,9 +325,6 @@ def test_takeoff_without_home_fails_clearly_and_sends_no_takeoff() -> None:
             sent = peer.received()
             assert any(m.get_type() == "COMMAND_LONG" and m.command == 512 for m in sent)
             assert not any(m.get_type() == "COMMAND_LONG" and m.command == 22 for m in sent)
-        finally:
-            peer.close()
-            await link.close()
 
     run(main)
 
