@@ -118,6 +118,28 @@ def _segment_max(values: np.ndarray, seg: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
+def _backward(
+    levels: Sequence[tuple[np.ndarray, ...]], n_act: int, gamma: float
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Backward pass over the levels (e_s, e_a, st_inv, r_e, e_q): the best discounted return of each
+    state's subtree (leaves have no future; a pruned child, st_inv < 0, is -inf); returns the best Q
+    per first action and every level's edge values (for ``_plan_of``)."""
+    T = len(levels)
+    V = np.zeros(int(levels[-1][2].max()) + 1)
+    q_actions = np.full(n_act, -math.inf)
+    vals: list[np.ndarray] = [np.zeros(0)] * T
+    for t in range(T, 0, -1):
+        e_s, e_a, st_inv, r_e, _ = levels[t - 1]
+        child_v = np.where(st_inv >= 0, V[np.maximum(st_inv, 0)], -math.inf)
+        val = gamma ** (t - 1) * r_e + child_v
+        vals[t - 1] = val
+        if t > 1:
+            V = _segment_max(val, e_s, int(e_s.max()) + 1)
+        else:
+            q_actions[e_a] = val
+    return q_actions, vals
+
+
 def _greedy_rollout(s: DecisionTables, gamma: float) -> float:
     """Return of the greedy path (best immediate reward first): a lower bound on max Q."""
     model = s.model
@@ -210,19 +232,7 @@ def search(
             st_pos, st_ms, st_S = c_pos, c_ms, c_S
             if len(st_pos) == 0:  # pragma: no cover - the greedy path always survives
                 raise AssertionError("branch-and-bound pruned every state")
-    # backward pass: best discounted return of each state's subtree
-    V = np.zeros(int(levels[-1][2].max()) + 1)  # leaves: no future
-    q_actions = np.full(s.n_act, -math.inf)
-    vals: list[np.ndarray] = [np.zeros(0)] * T
-    for t in range(T, 0, -1):
-        e_s, e_a, st_inv, r_e, _ = levels[t - 1]
-        child_v = np.where(st_inv >= 0, V[np.maximum(st_inv, 0)], -math.inf)
-        val = gamma ** (t - 1) * r_e + child_v
-        vals[t - 1] = val
-        if t > 1:
-            V = _segment_max(val, e_s, int(e_s.max()) + 1)
-        else:
-            q_actions[e_a] = val
+    q_actions, vals = _backward(levels, s.n_act, gamma)
     return _finish(q_actions, n_eval, n_pruned, lambda a: _plan_of(s, levels, vals, a))
 
 
@@ -260,17 +270,7 @@ def _search_plugin(s: DecisionTables, gamma: float) -> SearchResult:
         r_e = model.reward(Hc, Hs[e_s], s.pd[e_q])
         levels.append((e_s, e_a, np.arange(n_e), r_e, e_q))
         Ls, Es, Hs, st_pos = Lc, Ec, Hc, e_q
-    V = np.zeros(len(levels[-1][2]))
-    q_actions = np.full(s.n_act, -math.inf)
-    vals: list[np.ndarray] = [np.zeros(0)] * s.T
-    for t in range(s.T, 0, -1):
-        e_s, e_a, st_inv, r_e, _ = levels[t - 1]
-        val = gamma ** (t - 1) * r_e + V[st_inv]
-        vals[t - 1] = val
-        if t > 1:
-            V = _segment_max(val, e_s, int(e_s.max()) + 1)
-        else:
-            q_actions[e_a] = val
+    q_actions, vals = _backward(levels, s.n_act, gamma)
     return _finish(q_actions, n_eval, 0, lambda a: _plan_of(s, levels, vals, a))
 
 
