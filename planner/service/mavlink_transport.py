@@ -1,7 +1,8 @@
 """The byte transports of the MAVLink link (docs/interfaces.md §2): UDP, TCP client or server, serial.
 
 * ``udpin:HOST:PORT`` listens there and sends to ``peer``, the address that sent the target system's
-  last valid frame; ``udpout:HOST:PORT`` sends there and reads the replies.
+  last valid frame, and to any other address its autopilot was heard from in the last 2 s
+  (``udp_destinations``); ``udpout:HOST:PORT`` sends there and reads the replies.
 * ``tcp:HOST:PORT`` connects to a TCP server (mavlink-router, a SITL) and reconnects with back-off
   0.5 -> 5 s when it drops; ``tcpin:HOST:PORT`` listens for TCP clients and sends to the one that sent
   the target's last valid frame; ``serial:DEVICE[:BAUD]`` opens a UART (raw 8N1) and reopens it if it
@@ -19,11 +20,13 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import time
 from typing import Any, Protocol
 
 from planner.protocol.endpoints import Endpoint
 from planner.protocol.mavlink_signing import StreamParser
 from planner.service.serial_port import FdStream, open_serial
+from planner.service.vehicle_state import SOURCE_QUIET_S
 
 log = logging.getLogger("radarnav.mavlink")
 
@@ -140,6 +143,8 @@ class Transport:
         self.mav = mav  # the link's pymavlink codec (stream parsers share its signing state)
         self.sink = sink
         self.peer: tuple[str, int] | None = None  # UDP: where frames go
+        #: udpin: when each address last sent a valid frame of the target's autopilot (``write``)
+        self._heard: dict[tuple[str, int], float] = {}
         self.stream_error: str | None = None  # why the last stream went down, while it is down
         self._udp: asyncio.DatagramTransport | None = None
         self._server: asyncio.AbstractServer | None = None
@@ -220,6 +225,9 @@ class Transport:
         """``source`` (a UDP address or a stream) sent the target's last valid frame: send there."""
         if self.endpoint.mode == "udpin":
             self.peer = source
+            now = time.monotonic()
+            self._heard = {a: t for a, t in self._heard.items() if now - t <= SOURCE_QUIET_S}
+            self._heard[source] = now
         elif self.endpoint.mode == "tcpin" and isinstance(source, Stream):
             self._stream_peer = source
 
@@ -237,8 +245,21 @@ class Transport:
             return self._stream_peer is not None and self._stream_peer.write(frame)
         if self._udp is None or self.peer is None:
             return False
-        self._udp.sendto(frame, self.peer)
+        for addr in self.udp_destinations():
+            self._udp.sendto(frame, addr)
         return True
+
+    def udp_destinations(self) -> list[tuple[str, int]]:
+        """Where a UDP frame goes: the peer, and on a udpin link every other address the target's
+        autopilot was heard from within ``SOURCE_QUIET_S`` (as a MAVLink router sends to every
+        endpoint it has heard). Without signing a second sender claiming the vehicle's identity (a
+        spoofer, or two routes to one vehicle) moves the peer back and forth; sending to both keeps
+        the daemon's commands (the Hold after a contested position above all) reaching the vehicle."""
+        if self.peer is None:
+            return []
+        now = time.monotonic()
+        others = [a for a, t in self._heard.items() if a != self.peer and now - t <= SOURCE_QUIET_S]
+        return [self.peer, *others]
 
     # --- streams (TCP, serial) -------------------------------------------------------------
     def stream_up(self, stream: Stream) -> None:

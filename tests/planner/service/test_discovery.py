@@ -19,6 +19,7 @@ import pytest
 from pymavlink.dialects.v20 import common as M
 
 from planner.protocol.mavlink_signing import Event, pack_event_frame
+from planner.service import mavlink_transport
 from planner.service.mavlink_link import MavlinkLink
 from sim.vehicle import Vehicle, VehicleConfig
 from tests.paths import REPO_ROOT
@@ -185,6 +186,39 @@ def test_systems_table_is_bounded() -> None:
             for p in peers:
                 p.close()
             await link.close()
+
+    run(main)
+
+
+def test_unsigned_link_sends_to_every_sender_of_the_vehicle_heard_lately(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Two sockets both speak as system 1's autopilot (unsigned, the link cannot tell a spoofer from the
+    vehicle): a frame goes to both, so the vehicle gets the daemon's commands whichever sent last; an
+    address silent for longer than ``SOURCE_QUIET_S`` (0.5 s here) gets nothing more."""
+    monkeypatch.setattr(mavlink_transport, "SOURCE_QUIET_S", 0.5)
+    port = free_udp_port()
+    hold = M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 3, 0, 0, 0, 0)
+
+    async def main() -> None:
+        async with link_and_peer(port, target_system=1) as (link, vehicle):
+            spoofer = Peer(port, 1)
+            try:
+                vehicle.send(heartbeat())
+                assert await link.wait_for(lambda s: link.peer == vehicle.sock.getsockname(), 3)
+                spoofer.send(heartbeat())
+                assert await link.wait_for(lambda s: link.peer == spoofer.sock.getsockname(), 3)
+                link.send(hold)
+                assert len(await _first_commands(vehicle, M.MAV_CMD_DO_SET_MODE)) == 1
+                assert len(await _first_commands(spoofer, M.MAV_CMD_DO_SET_MODE)) == 1
+                await asyncio.sleep(0.7)  # the vehicle has been silent for longer than 0.5 s
+                spoofer.send(heartbeat())
+                await asyncio.sleep(0.2)
+                link.send(hold)
+                assert len(await _first_commands(spoofer, M.MAV_CMD_DO_SET_MODE)) == 1
+                assert _commands(vehicle, M.MAV_CMD_DO_SET_MODE) == []
+            finally:
+                spoofer.close()
 
     run(main)
 
