@@ -2,11 +2,11 @@
 
 * ``udpin:HOST:PORT`` listens there and sends to ``peer``, the address that sent the target system's
   last valid frame, and to any other address its autopilot was heard from in the last 2 s
-  (``udp_destinations``); ``udpout:HOST:PORT`` sends there and reads the replies.
+  (``_also_heard``); ``udpout:HOST:PORT`` sends there and reads the replies.
 * ``tcp:HOST:PORT`` connects to a TCP server (mavlink-router, a SITL) and reconnects with back-off
   0.5 -> 5 s when it drops; ``tcpin:HOST:PORT`` listens for TCP clients and sends to the one that sent
-  the target's last valid frame; ``serial:DEVICE[:BAUD]`` opens a UART (raw 8N1) and reopens it if it
-  disappears.
+  the target's last valid frame (and, like udpin, to any other client it was heard from in 2 s);
+  ``serial:DEVICE[:BAUD]`` opens a UART (raw 8N1) and reopens it if it disappears.
 * UDP: every datagram goes to ``FrameSink.on_datagram`` on its own. TCP and serial are byte streams:
   each stream's ``StreamParser`` keeps a partial frame across reads and resynchronises after garbage;
   its messages go to ``FrameSink.on_messages``.
@@ -143,7 +143,7 @@ class Transport:
         self.mav = mav  # the link's pymavlink codec (stream parsers share its signing state)
         self.sink = sink
         self.peer: tuple[str, int] | None = None  # UDP: where frames go
-        #: udpin: when each address last sent a valid frame of the target's autopilot (``write``)
+        #: udpin / tcpin: when each source last sent a valid frame of the target's autopilot (``write``)
         self._heard: dict[tuple[str, int], float] = {}
         self.stream_error: str | None = None  # why the last stream went down, while it is down
         self._udp: asyncio.DatagramTransport | None = None
@@ -225,11 +225,13 @@ class Transport:
         """``source`` (a UDP address or a stream) sent the target's last valid frame: send there."""
         if self.endpoint.mode == "udpin":
             self.peer = source
-            now = time.monotonic()
-            self._heard = {a: t for a, t in self._heard.items() if now - t <= SOURCE_QUIET_S}
-            self._heard[source] = now
         elif self.endpoint.mode == "tcpin" and isinstance(source, Stream):
             self._stream_peer = source
+        else:
+            return
+        now = time.monotonic()
+        self._heard = {a: t for a, t in self._heard.items() if now - t <= SOURCE_QUIET_S}
+        self._heard[source] = now
 
     def ready(self) -> bool | None:
         """Can a frame go out now: True; False if the stream is down (a drop); None while a UDP link
@@ -242,24 +244,27 @@ class Transport:
     def write(self, frame: bytes) -> bool:
         """Send one frame (after ``ready()``); False if the stream is too far behind (dropped)."""
         if self.endpoint.is_stream:
-            return self._stream_peer is not None and self._stream_peer.write(frame)
+            stream = self._stream_peer
+            if stream is None:
+                return False
+            for other in self._also_heard(stream):
+                if not other.closed:
+                    other.write(frame)
+            return stream.write(frame)
         if self._udp is None or self.peer is None:
             return False
-        for addr in self.udp_destinations():
+        for addr in [self.peer, *self._also_heard(self.peer)]:
             self._udp.sendto(frame, addr)
         return True
 
-    def udp_destinations(self) -> list[tuple[str, int]]:
-        """Where a UDP frame goes: the peer, and on a udpin link every other address the target's
-        autopilot was heard from within ``SOURCE_QUIET_S`` (as a MAVLink router sends to every
-        endpoint it has heard). Without signing a second sender claiming the vehicle's identity (a
+    def _also_heard(self, peer: Any) -> list[Any]:
+        """The other sources (UDP addresses, tcpin clients) the target's autopilot was heard from
+        within ``SOURCE_QUIET_S``: a frame goes to them too, as a MAVLink router sends to every
+        endpoint it has heard. Without signing a second sender claiming the vehicle's identity (a
         spoofer, or two routes to one vehicle) moves the peer back and forth; sending to both keeps
         the daemon's commands (the Hold after a contested position above all) reaching the vehicle."""
-        if self.peer is None:
-            return []
         now = time.monotonic()
-        others = [a for a, t in self._heard.items() if a != self.peer and now - t <= SOURCE_QUIET_S]
-        return [self.peer, *others]
+        return [a for a, t in self._heard.items() if a != peer and now - t <= SOURCE_QUIET_S]
 
     # --- streams (TCP, serial) -------------------------------------------------------------
     def stream_up(self, stream: Stream) -> None:

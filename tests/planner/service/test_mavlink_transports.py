@@ -220,6 +220,41 @@ def test_tcpin_link_accepts_a_client() -> None:
     run(main)
 
 
+def test_tcpin_link_sends_to_every_client_the_vehicle_was_heard_from() -> None:
+    """tcpin without signing: two clients both speak as system 1's autopilot (a spoofer cannot be
+    told from the vehicle); a command goes to both, not only to the one that sent last."""
+    port = free_tcp_port()
+    mav = M.MAVLink(None, srcSystem=1, srcComponent=1)
+    hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, 0, 0, 3, 3)
+
+    async def commands_read(reader: asyncio.StreamReader) -> list[Any]:
+        rx = M.MAVLink(None, srcSystem=2, srcComponent=2)
+        rx.robust_parsing = True
+        got: list[Any] = []
+        while not any(m.get_type() == "COMMAND_LONG" for m in got):
+            got += rx.parse_buffer(await asyncio.wait_for(reader.read(1024), 3)) or []
+        return [m for m in got if m.get_type() == "COMMAND_LONG"]
+
+    async def main() -> None:
+        link = MavlinkLink(f"tcpin:127.0.0.1:{port}", target_system=1)
+        await link.open()
+        try:
+            clients = [await asyncio.open_connection("127.0.0.1", port) for _ in range(2)]
+            for k, (_, writer) in enumerate(clients):
+                writer.write(bytes(hb.pack(mav)))
+                await writer.drain()
+                assert await link.wait_for(lambda s, k=k: link.counters.frames_in >= k + 1, 5)
+            link.send(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 3, 0, 0, 0, 0))
+            for reader, _ in clients:
+                assert [m.command for m in await commands_read(reader)] == [M.MAV_CMD_DO_SET_MODE]
+            for _, writer in clients:
+                writer.close()
+        finally:
+            await link.close()
+
+    run(main)
+
+
 def test_stream_parser_on_a_real_pty_keeps_partial_frames_and_resyncs() -> None:
     """Bytes written into a pty master arrive in arbitrary chunks at the link on the slave: a frame
     split across writes is kept, garbage and a frame with a broken CRC are skipped without losing
