@@ -142,9 +142,10 @@ class Transport:
         self.endpoint = endpoint
         self.mav = mav  # the link's pymavlink codec (stream parsers share its signing state)
         self.sink = sink
-        self.peer: tuple[str, int] | None = None  # UDP: where frames go
-        #: udpin / tcpin: when each source last sent a valid frame of the target's autopilot (``write``)
-        self._heard: dict[tuple[str, int], float] = {}
+        self.peer: tuple[str, int] | None = None  # UDP: where frames go (and ``_also_heard``)
+        #: udpin / tcpin: when each source (address, stream) last sent a valid frame of the target's
+        #: autopilot (``write``)
+        self._heard: dict[Any, float] = {}
         self.stream_error: str | None = None  # why the last stream went down, while it is down
         self._udp: asyncio.DatagramTransport | None = None
         self._server: asyncio.AbstractServer | None = None
@@ -230,7 +231,8 @@ class Transport:
         else:
             return
         now = time.monotonic()
-        self._heard = {a: t for a, t in self._heard.items() if now - t <= SOURCE_QUIET_S}
+        if source not in self._heard:  # a new source (rare): forget the silent ones, so the table stays small
+            self._heard = {a: t for a, t in self._heard.items() if now - t <= SOURCE_QUIET_S}
         self._heard[source] = now
 
     def ready(self) -> bool | None:

@@ -212,8 +212,6 @@ def test_unsigned_link_sends_to_every_sender_of_the_vehicle_heard_lately(
                 assert len(await _first_commands(vehicle, M.MAV_CMD_DO_SET_MODE)) == 1
                 assert len(await _first_commands(spoofer, M.MAV_CMD_DO_SET_MODE)) == 1
                 await asyncio.sleep(0.7)  # the vehicle has been silent for longer than 0.5 s
-                spoofer.send(heartbeat())
-                await asyncio.sleep(0.2)
                 link.send(hold)
                 assert len(await _first_commands(spoofer, M.MAV_CMD_DO_SET_MODE)) == 1
                 assert _commands(vehicle, M.MAV_CMD_DO_SET_MODE) == []
