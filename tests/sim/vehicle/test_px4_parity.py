@@ -394,7 +394,9 @@ def test_offboard_entry_and_loss_over_mavlink() -> None:
         time.sleep(0.1)  # the last setpoint has arrived
         last = runner.v.flight.offboard.last_time
         wait_for(lambda: runner.v.mode_name != "OFFBOARD", 5, "offboard loss failsafe")
-        assert 1.0 <= (runner.v.now() - last) / SPEEDUP <= 1.3 and runner.v.mode_name == "POSCTL"
+        failsafe = runner.v.flight.failsafe  # when the vehicle acted, not when this thread looked
+        assert failsafe is not None and runner.v.mode_name == "POSCTL"
+        assert 1.0 <= (failsafe.since_s - last) / SPEEDUP <= 1.3
         assert conn.recv("STATUSTEXT", 5, lambda m: "Failsafe" in m.text) is not None
 
 
