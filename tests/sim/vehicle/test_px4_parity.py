@@ -441,20 +441,30 @@ def test_local_position_carries_the_noisy_estimate(estimate_error_m: float) -> N
             t0 = runner.v.now()
             while runner.v.now() - t0 < 10.0:  # the wander builds up
                 time.sleep(0.05)
-            errors, diff_truth = [], []
+            errors, diff_truth, estimate_vs_truth = [], [], []
+            vehicle = runner.v
+
+            def estimate_off_truth_m() -> float:  # one physics state: run on the vehicle's thread
+                return math.dist(vehicle.estimated_position_ned[:2], vehicle.position_ned[:2])
+
             t0 = runner.v.now()
             while runner.v.now() - t0 < 30.0:
                 msg = conn.recv("LOCAL_POSITION_NED", 2)
                 assert msg is not None
                 errors.append(math.hypot(msg.x, msg.y))
+                # the truth as the vehicle has it now: a physics tick may have passed since msg was sent
                 diff_truth.append(math.dist((msg.x, msg.y), runner.v.position_ned[:2]))
+                estimate_vs_truth.append(runner.call(estimate_off_truth_m))
         finally:
             streamer.stop()
     assert 0.15 <= statistics.mean(errors) <= 0.7, statistics.mean(errors)
     if estimate_error_m:
         assert statistics.mean(diff_truth) > 0.02  # the estimate is not the truth
+        assert statistics.mean(estimate_vs_truth) > 0.02
     else:
-        assert statistics.mean(diff_truth) < 1e-6  # where the vehicle really is
+        assert max(estimate_vs_truth) == 0.0  # the estimate is where the vehicle really is
+        # on the wire too (float32); the median, as a sample read after the next tick differs by its motion
+        assert statistics.median(diff_truth) < 1e-6
 
 
 async def _mavsdk_session(port: int, body: Any) -> None:
