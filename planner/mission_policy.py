@@ -17,6 +17,7 @@ from planner.mission import Mission
 from planner.policy.base import Policy
 from planner.policy.baselines import Fixed, Frontier, Greedy, RandomPolicy, Sweep
 from planner.policy.config import PolicyConfig, RewardConfig
+from planner.policy.final_map import FinalMap
 from planner.policy.lookahead import Lookahead
 from planner.policy.rewards import RewardModel
 from planner.trajectory import load_trajectory
@@ -81,7 +82,11 @@ def reward_model(mission: Mission) -> RewardModel:
 def build_policy(mission: Mission, model: RewardModel, cfg: PolicyConfig | None = None) -> Policy:
     p = cfg or mission.policy
     if p.name == "lookahead":
-        return Lookahead(model, p.hover, p.horizon, p.gamma, p.truncate_horizon, p.search, p.prune)
+        look = Lookahead(model, p.hover, p.horizon, p.gamma, p.truncate_horizon, p.search, p.prune)
+        if p.final_map_tolerance is None:
+            return look
+        mapper = Frontier(model, mission.start_m, p.frontier_unknown, p.hover)
+        return FinalMap(look, mapper, p.gamma, p.final_map_tolerance)
     if p.name == "greedy":
         return Greedy(model, p.hover)
     if p.name == "random":

@@ -64,6 +64,13 @@ class PolicyConfig(BaseModel):
         description="detection reward: belief = 1 - P_e with expected LOS over the target belief (D.5); "
         "paper = P_D with LOS on the MAP map, known target, P1 = 1",
     )
+    final_map_tolerance: float | None = Field(
+        None,
+        gt=0.0,
+        description="look-ahead: from the first step at which the detection reward left to earn, "
+        "w_d sum_{j>=k} gamma^j, is at most this, fly the frontier rule for the final map (E.12); "
+        "null: the look-ahead to the end (the paper)",
+    )
     sweep_lane_steps: int = Field(3, ge=1, description="sweep: lane spacing in 1 m moves")
     frontier_unknown: float = Field(
         0.2, gt=0.0, lt=0.5, description="frontier: a cell is unknown while b in (u, 1 - u)"
@@ -87,6 +94,7 @@ class PolicyConfig(BaseModel):
 DEFAULT_HORIZON = 6
 DEFAULT_GAMMA = 0.89
 DEFAULT_LOS_PRIOR = 0.2
+DEFAULT_FINAL_MAP_TOLERANCE = 0.01
 
 
 def lookahead_preset(
@@ -108,5 +116,6 @@ def lookahead_preset(
             hover=hover,
             detection="belief",
             los_prior=DEFAULT_LOS_PRIOR,
+            final_map_tolerance=DEFAULT_FINAL_MAP_TOLERANCE,
         )
     raise ValueError(f"preset = {preset!r}: not 'default' or 'paper'")
