@@ -69,8 +69,11 @@ def test_final_map_decides_with_the_lookahead_then_with_frontier() -> None:
 
 def test_the_default_preset_hands_over_and_the_paper_does_not() -> None:
     mission, _ = load_sim_mission(SCENARIOS / "occluded-target.yaml")
-    for preset, kind in (("default", FinalMap), ("paper", Lookahead)):
-        m = mission.model_copy(update={"policy": lookahead_preset(preset, epsilon=False)})  # type: ignore[arg-type]
+    for cfg, kind in (
+        (lookahead_preset("default", epsilon=False), FinalMap),
+        (lookahead_preset("paper", epsilon=False), Lookahead),
+    ):
+        m = mission.model_copy(update={"policy": cfg})
         assert type(build_policy(m, reward_model(m))) is kind
     assert lookahead_preset("paper", epsilon=False).final_map_tolerance is None
 
